@@ -1,0 +1,43 @@
+"""The project's exception types; cli.py maps each to an exit code."""
+
+from __future__ import annotations
+
+
+class TrustmarlError(Exception):
+    """Base class: a user-facing problem with a one-line message."""
+
+    exit_code = 1
+
+
+class SpecError(TrustmarlError):
+    """A matrix or scenario specification is invalid (names the field)."""
+
+    exit_code = 2
+
+
+class UnknownMethodError(SpecError):
+    """A method name is not in the controller registry."""
+
+
+class OutputError(TrustmarlError):
+    """The output directory cannot be written, or holds something unexpected."""
+
+    exit_code = 3
+
+
+class ResultsError(TrustmarlError):
+    """A results folder is missing or holds unreadable Parquet."""
+
+    exit_code = 4
+
+
+class SimulationError(TrustmarlError):
+    """SUMO failed to build a network or run an episode."""
+
+    exit_code = 5
+
+
+class CheckpointError(TrustmarlError):
+    """A policy checkpoint is missing or does not fit the observation layout."""
+
+    exit_code = 6

@@ -1,0 +1,1 @@
+"""Per-step records -> per-vehicle, per-episode and per-interval tables."""

@@ -1,0 +1,21 @@
+"""Validated experiment specifications (pydantic, frozen, extra="forbid")."""
+
+from trustmarl_cli.spec.models import (
+    DriverPopulationSpec,
+    DriverStyleSpec,
+    GeometrySpec,
+    JobSpec,
+    MatrixSpec,
+    ScenarioSpec,
+)
+from trustmarl_cli.spec.load import load_matrix
+
+__all__ = [
+    "DriverPopulationSpec",
+    "DriverStyleSpec",
+    "GeometrySpec",
+    "JobSpec",
+    "MatrixSpec",
+    "ScenarioSpec",
+    "load_matrix",
+]

@@ -1,0 +1,34 @@
+"""Read a matrix YAML into a validated MatrixSpec; all I/O of spec/ lives here."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from trustmarl_cli.errors import SpecError
+from trustmarl_cli.spec.models import MatrixSpec
+
+
+def _field_path(location: tuple) -> str:
+    return ".".join(str(part) for part in location) or "<root>"
+
+
+def load_matrix(path: Path) -> MatrixSpec:
+    """Load and validate; raise SpecError with one line per problem, each naming its field."""
+    if not path.is_file():
+        raise SpecError(f"{path}: matrix file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        raise SpecError(f"{path}: malformed YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(raw, dict):
+        raise SpecError(f"{path}: the matrix must be a mapping of keys, got {type(raw).__name__}")
+    try:
+        return MatrixSpec.model_validate(raw)
+    except ValidationError as exc:
+        problems = [f"{_field_path(err['loc'])}: {err['msg']}" for err in exc.errors()]
+        raise SpecError(f"{path}: " + "; ".join(problems)) from None

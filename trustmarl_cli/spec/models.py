@@ -1,0 +1,188 @@
+"""Pydantic models for scenarios, experiment matrices and jobs.
+
+Defaults are the paper's values (Section 5.1, Table 2) wherever the paper gives
+one; every other default is recorded in docs/decisions.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Percent = Annotated[float, Field(ge=0.0, le=100.0)]
+VehiclesPerHour = Annotated[float, Field(gt=0.0, le=10_000.0)]
+Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
+MethodName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z0-9][a-z0-9_-]*$")]
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class GeometrySpec(_Frozen):
+    """Road layout of the on-ramp merge (Section 5.1, Figure 3)."""
+
+    mainline_length_m: float = Field(10_000.0, gt=0, le=50_000, description="mainline length [m]")
+    merge_position_m: float = Field(5_000.0, gt=0, description="start of the acceleration lane along the mainline [m]")
+    accel_lane_length_m: float = Field(250.0, gt=20, le=2_000, description="acceleration-lane length [m]")
+    ramp_length_m: float = Field(500.0, gt=20, le=5_000, description="on-ramp length before the acceleration lane [m]")
+    merge_exit_length_m: float = Field(200.0, gt=10, le=2_000, description="merge-zone stretch after the acceleration lane [m]")
+    lane_width_m: float = Field(3.75, gt=2.0, le=5.0, description="lane width [m]")
+    mainline_speed_mps: float = Field(33.3, gt=0, le=60, description="mainline speed limit [m/s]")
+    ramp_speed_mps: float = Field(22.2, gt=0, le=60, description="ramp advisory speed [m/s]")
+    detector_spacing_m: float = Field(250.0, gt=10, le=5_000, description="E1 loop spacing on every lane [m]")
+
+    @model_validator(mode="after")
+    def _merge_fits_on_mainline(self) -> GeometrySpec:
+        downstream = self.mainline_length_m - self.merge_position_m - self.accel_lane_length_m
+        if downstream <= self.merge_exit_length_m + 10.0:
+            raise ValueError(
+                "merge_position_m + accel_lane_length_m + merge_exit_length_m must lie inside mainline_length_m"
+            )
+        if self.merge_position_m < 50.0:
+            raise ValueError("merge_position_m must leave at least 50 m of mainline upstream of the merge")
+        return self
+
+
+class DriverStyleSpec(_Frozen):
+    """Trait distribution of one human driving style (docs/decisions.md, 'Driver heterogeneity')."""
+
+    share: float = Field(ge=0.0, le=1.0, description="fraction of human drivers with this style")
+    desired_speed_mps: tuple[float, float] = Field(description="normal (mean, sd) of desired speed v_d [m/s]")
+    time_headway_s: tuple[float, float] = Field(description="normal (mean, sd) of IDM time headway T [s]")
+    max_accel_mps2: tuple[float, float] = Field(description="normal (mean, sd) of IDM maximum acceleration a [m/s^2]")
+    politeness: tuple[float, float] = Field(description="normal (mean, sd) of MOBIL politeness p [-]")
+    yield_from_m: float | None = Field(
+        description="yields to a merging vehicle at most this far behind it [m]; None never yields"
+    )
+    closes_gaps: bool = Field(description="accelerates to close the gap in front of a merging vehicle")
+
+
+def _default_styles() -> dict[str, DriverStyleSpec]:
+    return {
+        "cooperative": DriverStyleSpec(
+            share=0.3,
+            desired_speed_mps=(28.5, 1.5),
+            time_headway_s=(1.5, 0.1),
+            max_accel_mps2=(0.9, 0.1),
+            politeness=(0.5, 0.1),
+            yield_from_m=10.0,
+            closes_gaps=False,
+        ),
+        "normal": DriverStyleSpec(
+            share=0.5,
+            desired_speed_mps=(30.0, 1.5),
+            time_headway_s=(1.2, 0.1),
+            max_accel_mps2=(1.0, 0.1),
+            politeness=(0.2, 0.05),
+            yield_from_m=-10.0,
+            closes_gaps=False,
+        ),
+        "aggressive": DriverStyleSpec(
+            share=0.2,
+            desired_speed_mps=(31.5, 1.5),
+            time_headway_s=(0.9, 0.1),
+            max_accel_mps2=(1.4, 0.15),
+            politeness=(0.0, 0.02),
+            yield_from_m=None,
+            closes_gaps=True,
+        ),
+    }
+
+
+class DriverPopulationSpec(_Frozen):
+    """Human-driver heterogeneity; every draw comes from the job's seed."""
+
+    styles: dict[Literal["cooperative", "normal", "aggressive"], DriverStyleSpec] = Field(
+        default_factory=_default_styles
+    )
+
+    @model_validator(mode="after")
+    def _shares_sum_to_one(self) -> DriverPopulationSpec:
+        total = sum(s.share for s in self.styles.values())
+        if abs(total - 1.0) > 1e-6:
+            raise ValueError(f"style shares must sum to 1, got {total:g}")
+        return self
+
+
+class ScenarioSpec(_Frozen):
+    """One SUMO scenario: geometry, demand split, timing and metric thresholds."""
+
+    geometry: GeometrySpec = Field(default_factory=GeometrySpec)
+    drivers: DriverPopulationSpec = Field(default_factory=DriverPopulationSpec)
+    ramp_share: float = Field(0.2, gt=0.0, lt=1.0, description="share of demand entering from the ramp [-]")
+    warmup_s: float = Field(3_600.0, ge=0.0, le=86_400, description="warm-up excluded from metrics [s]")
+    duration_s: float = Field(18_000.0, gt=0.0, le=172_800, description="data-collection window [s]")
+    max_drain_s: float = Field(
+        1_800.0, ge=0.0, le=86_400, description="extra time to let collected vehicles finish their trips [s]"
+    )
+    step_length_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step length [s]")
+    decision_interval_s: float = Field(
+        0.5, gt=0.0, le=5.0, description="interval of MOBIL and controller decisions [s]"
+    )
+    detector_period_s: float = Field(60.0, gt=0.0, le=3_600, description="flow aggregation interval [s]")
+    ttc_conflict_s: float = Field(1.5, gt=0.0, le=10.0, description="TTC below this is a conflict [s]")
+    pet_conflict_s: float = Field(1.0, gt=0.0, le=10.0, description="PET below this is a conflict [s]")
+    cav_scan_range_m: float = Field(100.0, gt=0.0, le=1_000.0, description="CAV communication range d_s [m]")
+    sim_time_budget_s: float | None = Field(
+        None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
+    )
+
+    @model_validator(mode="after")
+    def _decision_is_whole_steps(self) -> ScenarioSpec:
+        ratio = self.decision_interval_s / self.step_length_s
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError("decision_interval_s must be a whole multiple of step_length_s")
+        return self
+
+    @property
+    def decision_every_steps(self) -> int:
+        return int(round(self.decision_interval_s / self.step_length_s))
+
+    @property
+    def end_of_collection_s(self) -> float:
+        return self.warmup_s + self.duration_s
+
+
+class MatrixSpec(_Frozen):
+    """An experiment matrix: methods x penetrations x densities x seeds."""
+
+    name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    methods: list[MethodName] = Field(min_length=1)
+    penetrations: list[Percent] = Field(min_length=1, description="CAV share [%]")
+    densities: list[VehiclesPerHour] = Field(min_length=1, description="total demand [veh/h]")
+    seeds: list[Seed] = Field(min_length=1)
+    scenario: ScenarioSpec = Field(default_factory=ScenarioSpec)
+
+    @model_validator(mode="after")
+    def _no_duplicates(self) -> MatrixSpec:
+        for axis in ("methods", "penetrations", "densities", "seeds"):
+            values = getattr(self, axis)
+            if len(set(values)) != len(values):
+                raise ValueError(f"{axis} has duplicate entries")
+        return self
+
+
+class JobSpec(_Frozen):
+    """One SUMO episode: everything that determines its output."""
+
+    method: MethodName
+    penetration: Percent
+    density: VehiclesPerHour
+    seed: Seed
+    scenario: ScenarioSpec
+    code_version: str
+
+    @property
+    def job_id(self) -> str:
+        """Content hash of the full spec: same spec, same id, same results."""
+        payload = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+    @property
+    def scenario_hash(self) -> str:
+        payload = json.dumps(self.scenario.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(payload.encode()).hexdigest()[:16]
