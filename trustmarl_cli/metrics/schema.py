@@ -66,7 +66,7 @@ VEHICLES_SCHEMA = pa.schema(
         ("merge_time_s", pa.float64()),
         ("merge_wait_s", pa.float64()),  # time on the acceleration lane before merging
         ("merge_follower_style", pa.string()),  # style of the new follower at the merge, "" if none
-        ("min_ttc_s", pa.float64()),  # NaN when SSM saw no encounter below its threshold
+        ("min_ttc_s", pa.float64()),  # in the merge zone; NaN when never closing in on anyone
         ("merge_pet_s", pa.float64()),
         ("conflict", pa.bool_()),
         ("collision", pa.bool_()),

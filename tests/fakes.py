@@ -1,0 +1,133 @@
+"""Stand-ins for the SUMO episode, importable by loky workers and by killed writer processes.
+
+They return tables that follow metrics/schema.py, so runner and store tests run
+in seconds without libsumo.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pyarrow as pa
+
+from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, VEHICLES_SCHEMA
+from trustmarl_cli.spec.models import JobSpec, MatrixSpec, ScenarioSpec
+
+KNOWN_METHODS = ["human", "rule-based"]
+FAILING_SEED = 1
+
+
+def tiny_matrix(**overrides) -> MatrixSpec:
+    """A 2 x 2 x 2 x 2 matrix with a short scenario."""
+    fields = {
+        "name": "tiny",
+        "methods": ["human", "rule-based"],
+        "penetrations": [0, 50],
+        "densities": [300, 600],
+        "seeds": [0, 1],
+        "scenario": ScenarioSpec(warmup_s=10, duration_s=20),
+    }
+    fields.update(overrides)
+    return MatrixSpec(**fields)
+
+
+def make_job(seed: int = 0, method: str = "human", penetration: float = 30.0, density: float = 600.0) -> JobSpec:
+    return JobSpec(
+        method=method,
+        penetration=penetration,
+        density=density,
+        seed=seed,
+        scenario=ScenarioSpec(warmup_s=10, duration_s=20),
+        code_version="test",
+    )
+
+
+def _row(schema: pa.Schema, job_id: str, value: float, **given) -> dict:
+    """One row with every column filled by a type-appropriate placeholder."""
+    row = {}
+    for field in schema:
+        if field.name in given:
+            row[field.name] = given[field.name]
+        elif field.name == "job_id":
+            row[field.name] = job_id
+        elif pa.types.is_string(field.type):
+            row[field.name] = "x"
+        elif pa.types.is_boolean(field.type):
+            row[field.name] = False
+        elif pa.types.is_integer(field.type):
+            row[field.name] = int(value)
+        else:
+            row[field.name] = float(value)
+    return row
+
+
+def fake_tables(job: JobSpec, n_vehicles: int = 3, value: float = 1.0) -> dict[str, pa.Table]:
+    """Schema-conforming episodes, vehicles and flows tables for one job."""
+    job_id = job.job_id
+    episodes = [_row(EPISODES_SCHEMA, job_id, value, scenario_hash=job.scenario_hash, code_version=job.code_version)]
+    vehicles = [_row(VEHICLES_SCHEMA, job_id, value, vehicle_id=f"v{i}") for i in range(n_vehicles)]
+    flows = [_row(FLOWS_SCHEMA, job_id, value, begin_s=60.0 * i, end_s=60.0 * (i + 1)) for i in range(2)]
+    return {
+        "episodes": pa.Table.from_pylist(episodes, schema=EPISODES_SCHEMA),
+        "vehicles": pa.Table.from_pylist(vehicles, schema=VEHICLES_SCHEMA),
+        "flows": pa.Table.from_pylist(flows, schema=FLOWS_SCHEMA),
+    }
+
+
+def ok_episode(job: JobSpec) -> dict[str, pa.Table]:
+    return fake_tables(job)
+
+
+class UnpicklableError(RuntimeError):
+    """Like a libsumo exception: it holds a handle that cannot cross a process boundary."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.handle = threading.Lock()
+
+
+def flaky_episode(job: JobSpec) -> dict[str, pa.Table]:
+    """Fails, with an unpicklable exception, for every job of FAILING_SEED."""
+    if job.seed == FAILING_SEED:
+        raise UnpicklableError(f"simulated SUMO crash in seed {job.seed}")
+    return fake_tables(job)
+
+
+def must_not_run(job: JobSpec) -> dict[str, pa.Table]:
+    raise AssertionError(f"job {job.job_id} was run although it is finished")
+
+
+def _hold_forever(signal_file: Path) -> None:
+    signal_file.write_text(str(os.getpid()))
+    while True:
+        time.sleep(1)
+
+
+def writer_main(out_dir: str, target_table: str, signal_file: str) -> None:
+    """Write one job's tables, but freeze while `target_table` is half-written, waiting for SIGKILL.
+
+    The freeze happens inside the fsync of the temporary file, after truncating
+    it to half its size: a genuine partial file exists at the moment of the kill.
+    """
+    from trustmarl_cli.run import store
+
+    real_fsync = os.fsync
+
+    def fsync_then_hold(fd: int) -> None:
+        name = os.readlink(f"/proc/self/fd/{fd}")
+        if name.endswith(".tmp") and f"/{target_table}/" in name:
+            os.ftruncate(fd, os.fstat(fd).st_size // 2)
+            _hold_forever(Path(signal_file))
+        real_fsync(fd)
+
+    os.fsync = fsync_then_hold
+    job = make_job()
+    store.write_job_tables(Path(out_dir), job, fake_tables(job, n_vehicles=2_000))
+
+
+if __name__ == "__main__":
+    writer_main(*sys.argv[1:4])

@@ -1,0 +1,117 @@
+"""The CLI end to end with CliRunner: exit codes, what is printed, and what is (not) written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import fakes
+from trustmarl_cli import control
+from trustmarl_cli.cli import app
+from trustmarl_cli.run import executor, store
+
+MATRIX = """\
+name: tiny
+methods: [human, rule-based]
+penetrations: [0, 50]
+densities: [300, 600, 900]
+seeds: [0, 1]
+scenario: {warmup_s: 10, duration_s: 20}
+"""
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    """A scratch cwd holding matrix.yaml; the registry is pinned so no controller is imported."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(control, "available_methods", lambda: list(fakes.KNOWN_METHODS))
+    (tmp_path / "matrix.yaml").write_text(MATRIX)
+    return tmp_path
+
+
+def _files(root):
+    return sorted(p.relative_to(root) for p in root.rglob("*"))
+
+
+def test_dry_run_prints_the_jobs_and_writes_nothing(workdir):
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--dry-run"])
+    assert result.exit_code == 0, result.output
+    assert "24 jobs" in result.output
+    assert "rule-based" in result.output
+    assert _files(workdir) == [workdir.joinpath("matrix.yaml").relative_to(workdir)]
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field"),
+    [
+        ("penetrations: [0, 50]", "penetrations: [0, 130]", "penetrations.1"),
+        ("seeds: [0, 1]", "seeds: []", "seeds"),
+        ("name: tiny", "name: tiny\nbogus: 1", "bogus"),
+        ("methods: [human, rule-based]", "methods: [human, foo]", "methods[1]"),
+    ],
+)
+def test_a_bad_matrix_exits_non_zero_naming_the_field_and_writes_nothing(workdir, old, new, field):
+    (workdir / "matrix.yaml").write_text(MATRIX.replace(old, new))
+    result = CliRunner().invoke(app, ["run", "matrix.yaml"])
+    assert result.exit_code == 2
+    assert field in result.stderr and "matrix.yaml" in result.stderr
+    assert not (workdir / "results").exists()
+
+
+def test_an_unwritable_output_dir_is_named(workdir):
+    (workdir / "blocker").write_text("")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--out", "blocker/out"])
+    assert result.exit_code == 3
+    assert "blocker/out" in result.stderr
+
+
+def test_run_reports_failures_and_a_rerun_finishes_the_rest(workdir, monkeypatch):
+    # One worker runs the jobs in this process, so the patched episode is the one used.
+    monkeypatch.setattr(executor, "_default_episode_fn", lambda: fakes.flaky_episode)
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "1"])
+    assert result.exit_code == 1
+    assert "24 jobs: 12 done, 0 already finished, 12 failed" in result.output
+    assert str(store.failures_dir(workdir / "results" / "tiny").relative_to(workdir)) in result.stderr
+
+    monkeypatch.setattr(executor, "_default_episode_fn", lambda: fakes.ok_episode)
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    assert "24 jobs: 12 done, 12 already finished, 0 failed" in result.output
+    assert store.read_failures(workdir / "results" / "tiny") == []
+
+
+def test_methods_lists_the_registry(workdir):
+    result = CliRunner().invoke(app, ["methods"])
+    assert result.exit_code == 0
+    assert result.output.split() == fakes.KNOWN_METHODS
+
+
+def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
+    import trustmarl_cli.report
+
+    calls = []
+
+    def fake_build_report(results_dir, out_dir):
+        calls.append((results_dir, out_dir))
+        return out_dir / "report.md"
+
+    monkeypatch.setattr(trustmarl_cli.report, "build_report", fake_build_report)
+    result = CliRunner().invoke(app, ["report", "results/tiny"])
+    assert result.exit_code == 0, result.output
+    assert calls == [(Path("results/tiny"), Path("results/tiny/report"))]
+    assert "results/tiny/report/report.md" in result.output
+
+
+def test_report_errors_exit_with_their_code(workdir, monkeypatch):
+    import trustmarl_cli.report
+    from trustmarl_cli.errors import ResultsError
+
+    def broken(results_dir, out_dir):
+        raise ResultsError(f"{results_dir}: no episodes found")
+
+    monkeypatch.setattr(trustmarl_cli.report, "build_report", broken)
+    result = CliRunner().invoke(app, ["report", "nowhere"])
+    assert result.exit_code == ResultsError.exit_code
+    assert "nowhere: no episodes found" in result.stderr

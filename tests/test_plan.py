@@ -1,0 +1,88 @@
+"""Matrix expansion: the product of the axes, in order, with unique, stable, content-hashed ids."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import fakes
+from trustmarl_cli import control
+from trustmarl_cli.errors import UnknownMethodError
+from trustmarl_cli.plan import expand_matrix
+from trustmarl_cli.spec.models import GeometrySpec, ScenarioSpec
+
+KNOWN = fakes.KNOWN_METHODS
+
+
+def _expand(matrix, code_version="test"):
+    return expand_matrix(matrix, code_version, known_methods=KNOWN)
+
+
+def test_count_is_the_product_of_the_axes_in_order():
+    matrix = fakes.tiny_matrix(penetrations=[0, 30, 70, 100], densities=[300, 600, 900], seeds=[0, 1, 2])
+    jobs = _expand(matrix)
+    assert len(jobs) == 2 * 4 * 3 * 3
+    keys = [(j.method, j.penetration, j.density, j.seed) for j in jobs]
+    assert keys == sorted(keys, key=lambda k: (matrix.methods.index(k[0]), k[1], k[2], k[3]))
+    assert all(j.scenario == matrix.scenario and j.code_version == "test" for j in jobs)
+
+
+def test_ids_are_unique_and_stable_across_calls():
+    first = [j.job_id for j in _expand(fakes.tiny_matrix())]
+    second = [j.job_id for j in _expand(fakes.tiny_matrix())]
+    assert first == second
+    assert len(set(first)) == len(first)
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        ScenarioSpec(warmup_s=10, duration_s=21),
+        ScenarioSpec(warmup_s=11, duration_s=20),
+        ScenarioSpec(warmup_s=10, duration_s=20, ttc_conflict_s=2.0),
+        ScenarioSpec(warmup_s=10, duration_s=20, geometry=GeometrySpec(accel_lane_length_m=300.0)),
+    ],
+)
+def test_any_change_in_the_scenario_changes_every_id(scenario):
+    base = {j.job_id for j in _expand(fakes.tiny_matrix())}
+    changed = {j.job_id for j in _expand(fakes.tiny_matrix(scenario=scenario))}
+    assert not base & changed
+
+
+def test_the_code_version_is_part_of_the_id():
+    assert not {j.job_id for j in _expand(fakes.tiny_matrix(), "0.1.0")} & {
+        j.job_id for j in _expand(fakes.tiny_matrix(), "0.1.1")
+    }
+
+
+def test_unknown_method_names_its_field():
+    with pytest.raises(UnknownMethodError) as info:
+        _expand(fakes.tiny_matrix(methods=["human", "foo"]))
+    assert str(info.value) == "methods[1]: unknown method 'foo'; known: human, rule-based"
+
+
+def test_default_known_methods_come_from_the_registry(monkeypatch):
+    monkeypatch.setattr(control, "available_methods", lambda: ["human"])
+    with pytest.raises(UnknownMethodError, match=r"methods\[1\]: unknown method 'rule-based'; known: human$"):
+        expand_matrix(fakes.tiny_matrix(), "test")
+
+
+_axis = st.lists  # shorthand below
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    methods=_axis(st.sampled_from(KNOWN), min_size=1, max_size=2, unique=True),
+    penetrations=_axis(st.floats(0, 100), min_size=1, max_size=4, unique=True),
+    densities=_axis(st.floats(1, 10_000), min_size=1, max_size=3, unique=True),
+    seeds=_axis(st.integers(0, 2**31 - 1), min_size=1, max_size=3, unique=True),
+)
+def test_any_valid_matrix_expands_to_the_product_with_unique_ids(methods, penetrations, densities, seeds):
+    matrix = fakes.tiny_matrix(methods=methods, penetrations=penetrations, densities=densities, seeds=seeds)
+    jobs = _expand(matrix)
+    assert len(jobs) == math.prod(len(a) for a in (methods, penetrations, densities, seeds))
+    assert len({j.job_id for j in jobs}) == len(jobs)
+    assert [j.job_id for j in _expand(matrix)] == [j.job_id for j in jobs]

@@ -1,0 +1,206 @@
+"""The report builds from a small synthetic results folder (issue 2 section 7, issue 4 section 3).
+
+The folder has 2 methods x penetrations 0/30/70 x densities 300/900 x seeds 0-2,
+with one cell missing, one cell with a single seed, a corrupted file, a foreign
+Parquet file, a failure record, and hidden or `_` entries that must be ignored.
+The report is built once per module: rendering dominates the run time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib.image
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from trustmarl_cli.errors import ResultsError
+from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA
+from trustmarl_cli.report import build_report, load_table
+from trustmarl_cli.report.figures import plot_flows
+from trustmarl_cli.report.stats import ci_half_width, t_quantile, zero_penetration_differs
+
+METHODS = ["human", "rule-based"]
+PENETRATIONS = [0, 30, 70]
+DENSITIES = [300, 900]
+SEEDS = [0, 1, 2]
+MISSING_CELL = ("rule-based", 70, 300)
+SINGLE_SEED_CELL = ("human", 70, 900)
+HAND_CELL = ("rule-based", 30, 900)
+HAND_COLLISIONS = {0: 4.0, 1: 5.0, 2: 9.0}  # mean 6, s = sqrt(7)
+T_95_DF2 = 2.919986  # Student t, q = 0.95, 2 degrees of freedom (printed tables)
+
+
+def _episode_values(method: str, penetration: float, density: float, seed: int) -> dict[str, float]:
+    """Deterministic metrics; at 0 % they do not depend on the method (same traffic)."""
+    effect = 0.0 if penetration == 0 else (1.0 if method == "rule-based" else 2.0) * penetration / 100
+    collisions = 10.0 + density / 300 - 3.0 * effect + seed * 0.5
+    if (method, penetration, density) == HAND_CELL:
+        collisions = HAND_COLLISIONS[seed]
+    return {
+        "collision_rate_pct": collisions,
+        "mean_travel_time_s": 600.0 + density / 10 - 20.0 * effect + seed,
+        "mean_abs_jerk_mps3": 1.5 - 0.3 * effect + 0.01 * seed,
+    }
+
+
+def _row(schema: pa.Schema, values: dict) -> dict:
+    defaults = {pa.string(): "x", pa.float64(): 1.0, pa.int64(): 1}
+    return {field.name: values.get(field.name, defaults[field.type]) for field in schema}
+
+
+def _write(root, table: str, method: str, penetration, density, seed: int, name: str, data: pa.Table) -> None:
+    partition = f"method={method}/penetration={penetration:g}/density={density:g}/seed={seed}"
+    folder = root / table / partition
+    folder.mkdir(parents=True, exist_ok=True)
+    pq.write_table(data, folder / f"{name}.parquet")
+
+
+def _flows(job_id: str, density: float, groups=("upstream", "bottleneck", "ramp", "downstream"), shift=0.0):
+    rows = [
+        _row(FLOWS_SCHEMA, {"job_id": job_id, "group": group, "begin_s": 60.0 * i, "end_s": 60.0 * (i + 1),
+                            "flow_vph": density * (0.2 if group == "ramp" else 0.8) + (10 + shift) * i})
+        for group in groups
+        for i in range(5)
+    ]
+    return pa.Table.from_pylist(rows, schema=FLOWS_SCHEMA)
+
+
+def make_results(root) -> None:
+    for method in METHODS:
+        for penetration in PENETRATIONS:
+            for density in DENSITIES:
+                cell = (method, penetration, density)
+                if cell == MISSING_CELL:
+                    continue
+                for seed in SEEDS[:1] if cell == SINGLE_SEED_CELL else SEEDS:
+                    job_id = f"{method}-{penetration}-{density}-{seed}"
+                    values = _episode_values(method, penetration, density, seed) | {"job_id": job_id}
+                    episode = pa.Table.from_pylist([_row(EPISODES_SCHEMA, values)], schema=EPISODES_SCHEMA)
+                    _write(root, "episodes", method, penetration, density, seed, job_id, episode)
+                    flows = _flows(job_id, density, shift=5.0 * METHODS.index(method) + seed)
+                    _write(root, "flows", method, penetration, density, seed, job_id, flows)
+    bad = root / "episodes" / "method=human" / "penetration=30" / "density=300" / "seed=9"
+    bad.mkdir(parents=True)
+    (bad / "corrupt.parquet").write_bytes(np.random.default_rng(0).bytes(512))
+    _write(root, "episodes", "human", 30, 300, 8, "foreign", pa.table({"foo": [1, 2], "bar": ["a", "b"]}))
+    (root / "_failures").mkdir()
+    (root / "_failures" / "rule-based-70-300-0.json").write_text('{"error": "boom"}')
+    (root / "_jobs").mkdir()
+    (root / "_jobs" / "stray.parquet").write_bytes(b"not parquet")
+    (bad.parent / "seed=0" / ".partial.parquet").write_bytes(b"half a file")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = tmp_path_factory.mktemp("results")
+    make_results(root)
+    before = sorted(p.relative_to(root) for p in root.rglob("*"))
+    out = tmp_path_factory.mktemp("out") / "report"
+    report = build_report(root, out)
+    after = sorted(p.relative_to(root) for p in root.rglob("*"))
+    return root, out, report, before, after
+
+
+def test_report_lists_every_cell_with_the_missing_one(built):
+    _, out, report, _, _ = built
+    assert report == out / "report.md"
+    text = report.read_text(encoding="utf-8")
+    method, penetration, density = MISSING_CELL
+    assert f"| {method} | {penetration} | {density} | 0 | missing | missing | missing |" in text
+    assert "11 of 12 with data, 1 missing" in text
+    assert "![" in text and "(metrics_grid.png)" in text and "(flows.png)" in text
+    assert "all methods (0 % CAV, same traffic)" in text
+    assert "Failed jobs: 1" in text
+    assert "± n/a" in text  # the single-seed cell has no interval
+
+
+def test_cells_csv_matches_hand_computed_mean_and_ci(built):
+    _, out, _, _, _ = built
+    cells = pd.read_csv(out / "cells.csv")
+    assert len(cells) == len(METHODS) * len(PENETRATIONS) * len(DENSITIES)
+    method, penetration, density = HAND_CELL
+    row = cells[(cells["method"] == method) & (cells["penetration"] == penetration) & (cells["density"] == density)]
+    assert len(row) == 1
+    row = row.iloc[0]
+    assert row["n_seeds"] == 3
+    assert row["collision_rate_pct_mean"] == pytest.approx(6.0)
+    expected_half_width = T_95_DF2 * math.sqrt(7.0) / math.sqrt(3.0)  # t * s / sqrt(n)
+    assert row["collision_rate_pct_ci_half_width"] == pytest.approx(expected_half_width, rel=1e-6)
+    missing = cells[(cells["method"] == MISSING_CELL[0]) & (cells["penetration"] == MISSING_CELL[1])
+                    & (cells["density"] == MISSING_CELL[2])].iloc[0]
+    assert bool(missing["missing"]) and missing["n_seeds"] == 0 and math.isnan(missing["mean_travel_time_s_mean"])
+
+
+@pytest.mark.parametrize("name", ["metrics_grid.png", "flows.png"])
+def test_figures_are_readable_pngs(built, name):
+    _, out, _, _, _ = built
+    path = out / name
+    assert path.stat().st_size > 0
+    image = matplotlib.image.imread(path)
+    assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 200 and image.shape[2] in (3, 4)
+    assert image[..., :3].std() > 0.01  # not a blank canvas
+
+
+def test_corrupted_and_foreign_files_are_named_in_warnings(built):
+    root, _, report, _, _ = built
+    text = report.read_text(encoding="utf-8")
+    assert "corrupt.parquet" in text and "foreign.parquet" in text
+    warnings: list[str] = []
+    episodes = load_table(root, "episodes", warnings_out=warnings)
+    assert len(warnings) == 2
+    assert any("corrupt.parquet" in w and "not a readable Parquet file" in w for w in warnings)
+    assert any("foreign.parquet" in w and "lacks column" in w for w in warnings)
+    assert set(episodes["seed"]) == set(SEEDS)  # skipped and ignored files add no rows
+    assert {"method", "penetration", "density", "seed"} <= set(episodes.columns)
+    assert episodes["penetration"].dtype == np.float64 and episodes["seed"].dtype == np.int64
+
+
+def test_report_writes_nothing_outside_its_folder(built):
+    _, _, _, before, after = built
+    assert before == after
+
+
+def test_empty_results_folder_raises_results_error(tmp_path):
+    with pytest.raises(ResultsError) as info:
+        build_report(tmp_path, tmp_path / "report")
+    message = str(info.value)
+    assert str(tmp_path) in message and "\n" not in message
+    assert not (tmp_path / "report").exists()
+
+
+def test_missing_results_folder_raises_results_error(tmp_path):
+    with pytest.raises(ResultsError, match="does not exist"):
+        load_table(tmp_path / "nope", "episodes")
+
+
+def test_t_quantile_and_half_width():
+    for df, expected in [(1, 6.313752), (2, 2.919986), (9, 1.833113), (29, 1.699127)]:
+        assert t_quantile(0.95, df) == pytest.approx(expected, abs=1e-6)
+    assert math.isnan(ci_half_width([3.0]))
+    assert math.isnan(ci_half_width([3.0, float("nan")]))
+    assert ci_half_width([4.0, 5.0, 9.0]) == pytest.approx(T_95_DF2 * math.sqrt(7 / 3), rel=1e-6)
+
+
+def test_methods_that_differ_at_zero_penetration_are_detected():
+    rows = [
+        {"method": m, "penetration": 0.0, "density": 300.0, "seed": s, "collision_rate_pct": 1.0 + s + shift,
+         "mean_travel_time_s": 600.0, "mean_abs_jerk_mps3": 1.0}
+        for m, shift in [("a", 0.0), ("b", 0.0)]
+        for s in (0, 1)
+    ]
+    same = pd.DataFrame(rows)
+    assert not zero_penetration_differs(same)
+    differ = same.copy()
+    differ.loc[differ["method"] == "b", "collision_rate_pct"] += 0.5
+    assert zero_penetration_differs(differ)
+
+
+def test_flow_plot_tolerates_a_missing_group(tmp_path):
+    table = _flows("job", 900.0, groups=("upstream", "bottleneck", "downstream")).to_pandas()
+    flows = table.assign(method="human", penetration=70.0, density=900.0, seed=0)
+    path = plot_flows(flows, tmp_path / "flows.png", density=900.0, penetration=70.0)
+    assert matplotlib.image.imread(path).shape[0] > 0

@@ -1,0 +1,115 @@
+"""The store publishes whole files or nothing, and never touches a finished job."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+import pytest
+
+from fakes import fake_tables, make_job
+from trustmarl_cli.errors import OutputError
+from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.run import store
+
+FAKES = Path(__file__).with_name("fakes.py")
+
+
+def test_table_path_is_hive_layout(tmp_path):
+    job = make_job(seed=3, method="rule-based", penetration=30.0, density=600.0)
+    path = store.table_path(tmp_path, "vehicles", job)
+    assert path == (
+        tmp_path / "vehicles" / "method=rule-based" / "penetration=30" / "density=600" / "seed=3"
+        / f"{job.job_id}.parquet"
+    )
+
+
+def test_written_tables_read_back_as_a_hive_dataset(tmp_path):
+    jobs = [make_job(seed=s) for s in (0, 1)]
+    for job in jobs:
+        store.write_job_tables(tmp_path, job, fake_tables(job))
+    (tmp_path / "episodes" / ".junk.tmp").write_bytes(b"not parquet")  # hidden files are ignored
+    table = ds.dataset(tmp_path / "episodes", format="parquet", partitioning="hive").to_table()
+    assert table.num_rows == 2
+    assert sorted(table["seed"].to_pylist()) == [0, 1]
+    inside = pq.read_schema(store.table_path(tmp_path, "episodes", jobs[0]))
+    assert inside.equals(TABLE_SCHEMAS["episodes"])
+    assert not set(inside.names) & set(PARTITION_SCHEMA.names)
+    assert store.is_complete(tmp_path, jobs[0])
+
+
+def test_finished_files_are_not_overwritten(tmp_path):
+    job = make_job()
+    store.write_job_tables(tmp_path, job, fake_tables(job, value=1.0))
+    before = {t: store.table_path(tmp_path, t, job).read_bytes() for t in TABLE_SCHEMAS}
+    with pytest.raises(OutputError, match="not overwritten"):
+        store.write_job_tables(tmp_path, job, fake_tables(job, value=2.0, n_vehicles=7))
+    assert {t: store.table_path(tmp_path, t, job).read_bytes() for t in TABLE_SCHEMAS} == before
+
+
+def test_a_table_off_the_schema_writes_nothing(tmp_path):
+    job = make_job()
+    tables = fake_tables(job)
+    tables["flows"] = tables["flows"].drop_columns(["occupancy_pct"])
+    with pytest.raises(ValueError, match="occupancy_pct"):
+        store.write_job_tables(tmp_path, job, tables)
+    assert not list(tmp_path.rglob("*.parquet"))
+
+
+@pytest.mark.parametrize("target", ["vehicles", "episodes"])
+def test_writer_killed_mid_write_leaves_no_partial_file(tmp_path, target):
+    out_dir, signal_file = tmp_path / "out", tmp_path / "holding"
+    child = subprocess.Popen([sys.executable, str(FAKES), str(out_dir), target, str(signal_file)])
+    try:
+        deadline = time.monotonic() + 30
+        while not signal_file.exists():
+            assert child.poll() is None, "writer exited before reaching the write"
+            assert time.monotonic() < deadline, "writer never reached the write"
+            time.sleep(0.02)
+        child.send_signal(signal.SIGKILL)
+        assert child.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if child.poll() is None:
+            child.kill()
+
+    job = make_job()
+    partial = list(store.partition_dir(out_dir, target, job).glob(".*.tmp"))
+    assert partial, "the kill should have caught a temporary file"
+    assert not store.table_path(out_dir, target, job).exists()
+    assert not store.is_complete(out_dir, job)
+    for path in out_dir.rglob("*.parquet"):  # whatever was published is whole
+        pq.read_table(path)
+
+    store.write_job_tables(out_dir, job, fake_tables(job, n_vehicles=2_000))
+    assert store.is_complete(out_dir, job)
+    assert not list(out_dir.rglob("*.tmp")), "stale temporary files of the job are cleaned up"
+    assert pq.read_table(store.table_path(out_dir, "vehicles", job)).num_rows == 2_000
+
+
+def test_unwritable_output_dir_names_the_path(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(OutputError, match="a-file"):
+        store.ensure_writable(blocker / "results")
+
+
+def test_job_spec_and_failure_records_round_trip(tmp_path):
+    job = make_job(seed=5)
+    spec_path = store.write_job_spec(tmp_path, job)
+    assert spec_path == tmp_path / "_jobs" / f"{job.job_id}.json"
+    assert store.read_job_spec(spec_path) == job
+
+    record_path = store.write_failure(tmp_path, job, "RuntimeError", "boom", "Traceback ...")
+    record = json.loads(record_path.read_text())
+    assert record["job"] == job.model_dump(mode="json")
+    assert (record["error_type"], record["message"]) == ("RuntimeError", "boom")
+    assert {"traceback", "time", "job_id"} <= set(record)
+    assert [r["job_id"] for r in store.read_failures(tmp_path)] == [job.job_id]
+    store.clear_failure(tmp_path, job.job_id)
+    assert store.read_failures(tmp_path) == []

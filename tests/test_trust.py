@@ -1,0 +1,200 @@
+"""Trust update (Eqs 17-18), pair memory, and trust-shaped rewards (Eqs 7-13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from trustmarl_cli.trust import (
+    PairMemory,
+    TrustParams,
+    comfort_reward,
+    cooperation_factor,
+    cooperative_reward,
+    delta_leader,
+    delta_target_follower,
+    efficiency_reward,
+    mean_neighbour_trust,
+    observe_interactions,
+    pairs_in_scan_range,
+    safety_reward,
+    self_reward,
+    total_reward,
+    trust_for_cooperation_factor,
+    update_trust,
+)
+
+
+def closed_form(t0: float, deltas: np.ndarray, a: float) -> float:
+    """T_n = (1-a)^n T_0 + Σ_k a (1-a)^(n-1-k) δ_k."""
+    n = len(deltas)
+    k = np.arange(n)
+    return (1 - a) ** n * t0 + float(np.sum(a * (1 - a) ** (n - 1 - k) * deltas))
+
+
+# --- Eq 17 -------------------------------------------------------------------
+
+def test_table2_defaults():
+    p = TrustParams()
+    assert (p.initial_trust, p.alpha_hat, p.tau, p.scan_range_m, p.d_safe_m, p.v_desired_mps) == (
+        0.5, 0.6, 0.4, 100.0, 4.0, 30.0)
+    assert p.w_safety == p.w_comfort == p.w_efficiency == 1.0
+
+
+@pytest.mark.parametrize("field, value", [("alpha_hat", 1.0), ("alpha_hat", 0.0), ("tau", 1.0), ("initial_trust", 1.5)])
+def test_params_reject_out_of_range(field, value):
+    with pytest.raises(ValueError, match=field):
+        TrustParams(**{field: value})
+
+
+def test_one_step_by_hand():
+    np.testing.assert_allclose(update_trust(np.array([0.5, 0.5]), np.array([1.0, 0.0]), 0.6), [0.8, 0.2])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    t0=st.floats(0.0, 1.0),
+    a=st.floats(0.01, 0.99),
+    deltas=st.lists(st.lists(st.integers(0, 1), min_size=12, max_size=12), min_size=1, max_size=5),
+)
+def test_ewma_equals_closed_form(t0, a, deltas):
+    d = np.array(deltas, dtype=float)  # (pairs, steps): several sequences updated side by side
+    trust = np.full(d.shape[0], t0)
+    for step in range(d.shape[1]):
+        trust = update_trust(trust, d[:, step], a)
+        assert np.all((trust >= 0.0) & (trust <= 1.0))
+    np.testing.assert_allclose(trust, [closed_form(t0, row, a) for row in d], atol=1e-12)
+
+
+# --- Eq 18 -------------------------------------------------------------------
+
+def test_delta_leader():
+    decel = np.array([0.5, 2.0, 2.0, 1.5, -1.0])
+    reason = np.array([False, False, True, False, False])
+    # gentle braking, unprovoked hard braking, provoked hard braking, at threshold, accelerating
+    np.testing.assert_array_equal(delta_leader(decel, reason, threshold=1.5), [1, 0, 1, 1, 1])
+
+
+def test_delta_target_follower():
+    change = np.array([2.0, 0.0, -0.05, -0.1, -0.5])
+    np.testing.assert_array_equal(delta_target_follower(change, tolerance=0.1), [1, 1, 1, 1, 0])
+
+
+def test_yielding_follower_gains_and_closing_follower_loses_trust():
+    memory = PairMemory(capacity=4)
+    for _ in range(5):
+        delta = delta_target_follower(np.array([0.3, -0.4]))
+        trust = observe_interactions(memory, [0, 0], [1, 2], delta)
+    assert trust[0] > 0.9 > 0.4 > 0.1 > trust[1]
+
+
+# --- pair memory -------------------------------------------------------------
+
+def test_memory_defaults_to_initial_trust():
+    memory = PairMemory(capacity=3, initial_trust=0.5)
+    np.testing.assert_array_equal(memory.lookup([0, 2, 50], [1, 0, 60]), [0.5, 0.5, 0.5])
+    assert not memory.known([0], [1])[0] and memory.n_known == 0
+
+
+def test_memory_remembers_and_forgets_departed_vehicles():
+    memory = PairMemory(capacity=4)
+    memory.write([0, 0, 1, 3], [1, 2, 2, 1], [0.9, 0.1, 0.7, 0.3])
+    np.testing.assert_allclose(memory.lookup([0, 0, 1, 3, 2], [1, 2, 2, 1, 0]), [0.9, 0.1, 0.7, 0.3, 0.5])
+    memory.forget([1])  # vehicle in slot 1 leaves: as truster (1, 2) and as trusted (0, 1), (3, 1)
+    np.testing.assert_array_equal(memory.known([0, 0, 1, 3], [1, 2, 2, 1]), [False, True, False, False])
+    np.testing.assert_allclose(memory.lookup([0, 0], [1, 2]), [0.5, 0.1])
+    assert memory.n_known == 1
+
+
+def test_memory_grows_for_large_slots_and_keeps_old_values():
+    memory = PairMemory(capacity=2)
+    memory.write([0], [1], [0.8])
+    memory.write([5], [0], [0.2])
+    assert memory.capacity >= 6
+    np.testing.assert_allclose(memory.lookup([0, 5, 5], [1, 0, 1]), [0.8, 0.2, 0.5])
+
+
+def test_repeated_interactions_match_closed_form():
+    memory = PairMemory(capacity=4)
+    deltas = np.array([1, 0, 0, 1, 1, 0, 1], dtype=float)
+    for d in deltas:
+        observe_interactions(memory, [2], [3], [d], alpha_hat=0.6)
+    assert memory.lookup([2], [3])[0] == pytest.approx(closed_form(0.5, deltas, 0.6))
+    assert memory.lookup([3], [2])[0] == 0.5  # trust is directed
+
+
+def test_duplicate_pairs_are_refused():
+    with pytest.raises(ValueError, match="more than once"):
+        observe_interactions(PairMemory(4), [0, 0], [1, 1], [1.0, 0.0])
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    x=st.lists(st.floats(0.0, 1000.0), min_size=0, max_size=25),
+    owner_bits=st.integers(0, 2**25 - 1),
+    r=st.floats(1.0, 300.0),
+)
+def test_scan_range_pairs_match_brute_force(x, owner_bits, r):
+    x = np.array(x, dtype=float)
+    owner = np.array([(owner_bits >> k) & 1 for k in range(x.size)], dtype=bool)
+    pi, pj = pairs_in_scan_range(x, owner, r)
+    got = set(zip(pi.tolist(), pj.tolist()))
+    want = {(i, j) for i in range(x.size) for j in range(x.size)
+            if owner[i] and i != j and abs(x[i] - x[j]) <= r}
+    assert got == want and len(got) == pi.size
+
+
+# --- Eq 13 -------------------------------------------------------------------
+
+def test_cooperation_factor_clips_at_both_ends_and_is_linear_between():
+    trust = np.array([0.0, 0.2, 0.4, 0.55, 0.7, 1.0, 1.3])
+    np.testing.assert_allclose(cooperation_factor(trust, tau=0.4), [0, 0, 0, 0.25, 0.5, 1, 1])
+
+
+def test_trust_for_cooperation_factor_prefers_partner_then_neighbour_mean():
+    pair_i, pair_trust = np.array([0, 0, 1]), np.array([0.2, 0.6, 0.9])
+    mean = mean_neighbour_trust(pair_i, pair_trust, n_slots=3)
+    np.testing.assert_allclose(mean, [0.4, 0.9, np.nan])
+    partner = np.array([np.nan, 0.1, np.nan])
+    np.testing.assert_allclose(trust_for_cooperation_factor(partner, mean, initial_trust=0.5), [0.4, 0.1, 0.5])
+
+
+# --- Eqs 8-11 ----------------------------------------------------------------
+
+def test_safety_reward():
+    np.testing.assert_array_equal(safety_reward([0.5, 3.99, 4.0, 50.0, np.inf], d_safe_m=4.0), [-1, -1, 0, 0, 0])
+
+
+def test_comfort_and_efficiency_rewards():
+    np.testing.assert_allclose(comfort_reward([-2.0, 0.0, 0.5]), [-2.0, 0.0, -0.5])
+    np.testing.assert_allclose(efficiency_reward([30.0, 25.0, 33.0], v_desired_mps=30.0), [0.0, -5.0, -3.0])
+
+
+def test_self_reward_weights_each_term():
+    args = ([2.0, 10.0], [1.0, -0.5], [28.0, 30.0])
+    np.testing.assert_allclose(self_reward(*args), [-1 - 1 - 2, 0 - 0.5 - 0])
+    weighted = TrustParams(w_safety=2.0, w_comfort=0.5, w_efficiency=0.1)
+    np.testing.assert_allclose(self_reward(*args, params=weighted), [-2 - 0.5 - 0.2, -0.25])
+
+
+# --- Eqs 12 and 7 ------------------------------------------------------------
+
+def test_cooperative_reward_is_trust_weighted_mean():
+    r_self = np.array([-1.0, -2.0, -4.0, -8.0])
+    # slot 0 sees 1 (T 0.5) and 2 (T 0.25); slot 3 sees 0 (T 1.0); slots 1, 2 own no pairs
+    coop = cooperative_reward([0, 0, 3], [1, 2, 0], [0.5, 0.25, 1.0], r_self)
+    np.testing.assert_allclose(coop, [(0.5 * -2 + 0.25 * -4) / 0.75, -2.0, -4.0, -1.0])
+
+
+def test_cooperative_reward_falls_back_to_self_reward_when_z_is_zero():
+    r_self = np.array([-1.0, -3.0, -5.0])
+    coop = cooperative_reward([0, 0], [1, 2], [0.0, 0.0], r_self)  # all trust exactly 0
+    np.testing.assert_allclose(coop, r_self)
+    np.testing.assert_allclose(cooperative_reward([], [], [], r_self), r_self)  # nobody in range
+    np.testing.assert_allclose(total_reward(r_self, coop, np.array([0.0, 0.5, 1.0])), r_self)
+
+
+def test_total_reward_interpolates():
+    np.testing.assert_allclose(total_reward([-2.0, -2.0, -2.0], [-4.0, -4.0, -4.0], [0.0, 0.25, 1.0]), [-2.0, -2.5, -4.0])

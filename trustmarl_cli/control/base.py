@@ -1,0 +1,51 @@
+"""The controller interface every method implements.
+
+At each decision step the episode hands the controller the state of every
+vehicle and the indices of the CAVs it controls; the controller answers with
+one longitudinal acceleration and one lateral decision per CAV (Eq 5's
+a_t = (a_long, a_lat)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.traffic.human_driver import DriverParams, HumanDecisions, RoadState
+
+
+@dataclass(frozen=True)
+class TrafficState:
+    """Every vehicle in the network at one decision step."""
+
+    time_s: float
+    road: RoadState
+    params: DriverParams
+    human: HumanDecisions  # what the human driver model would do, for every vehicle
+    is_cav: np.ndarray  # bool
+    is_ramp: np.ndarray  # bool: entered from the ramp
+    has_merged: np.ndarray  # bool: ramp vehicle already on the mainline
+    slot: np.ndarray  # stable per-episode vehicle index (survives other vehicles leaving)
+
+
+@dataclass(frozen=True)
+class Actions:
+    """One row per controlled CAV, in the order of `cav_index`."""
+
+    accel: np.ndarray  # desired acceleration [m/s^2]; NaN defers to SUMO's IDM
+    lateral: np.ndarray  # int8: 0 keep, +1 left, -1 right
+
+    @staticmethod
+    def defer(n: int) -> Actions:
+        return Actions(accel=np.full(n, np.nan), lateral=np.zeros(n, dtype=np.int8))
+
+
+class Controller(Protocol):
+    """A method: reset once per episode, then asked for actions at every decision step."""
+
+    def reset(self, seed: int, scenario: ScenarioSpec) -> None: ...
+
+    def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions: ...

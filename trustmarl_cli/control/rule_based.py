@@ -1,0 +1,111 @@
+"""`rule-based`: fixed-rule cooperative merging after Zhang, Zhuang and Zhu (paper ref [56]).
+
+The rules, as implemented (docs/decisions.md, 'Rule-based baseline'):
+
+1. Control zone: the last CONTROL_ZONE_M before the acceleration lane, on the
+   ramp and on the right mainline lane, plus the acceleration lane itself.
+2. Virtual mapping: ramp vehicles are projected onto the right mainline lane
+   at the same distance to the merge; the corridor x already is that axis.
+3. First come, first served: every vehicle in the zone (CAV or human) joins
+   one merging sequence in the order it entered the zone.
+4. Each CAV in the zone follows its sequence predecessor as a virtual leader
+   with IDM (Eqs 1-2), braking at most MAX_COOPERATIVE_DECEL; a mainline CAV
+   thereby opens the gap its ramp predecessor will merge into, and a ramp CAV
+   slots in behind a mainline predecessor.
+5. A ramp CAV on the acceleration lane merges as soon as its predecessor is
+   no longer behind it on the mainline and the merge is safe for the new
+   follower (MOBIL's safety criterion, Eq 4).
+6. Outside the zone a CAV drives as the nominal human model: IDM and MOBIL.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trustmarl_cli.control.base import Actions, TrafficState
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.traffic import idm, mobil
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT,
+    RIGHT_LANE,
+    lane_change_allowed,
+    new_follower_accel_after,
+)
+from trustmarl_cli.traffic.neighbors import neighbors_in_lane
+
+CONTROL_ZONE_M = 300.0  # length of the control zone upstream of the acceleration lane [m]
+MAX_COOPERATIVE_DECEL = 3.0  # strongest braking a CAV accepts to open a gap [m/s^2]
+NEVER = np.inf  # zone-entry time of a vehicle not (yet) in the zone [s]
+
+
+def in_control_zone(state: TrafficState) -> np.ndarray:
+    road = state.road
+    on_merging_lanes = (road.lane == ACCEL_LANE) | (road.lane == RIGHT_LANE)
+    return on_merging_lanes & (road.x >= road.merge_start_x - CONTROL_ZONE_M) & (road.x < road.accel_lane_end_x)
+
+
+def sequence_predecessor(entry_time: np.ndarray, x: np.ndarray, member: np.ndarray) -> np.ndarray:
+    """Index of the vehicle just before each member in first-come-first-served order (-1 for the first).
+
+    Ties in entry time are broken by position: the vehicle farther ahead goes first.
+    """
+    n = x.size
+    predecessor = np.full(n, -1, dtype=np.int64)
+    who = np.flatnonzero(member)
+    if who.size < 2:
+        return predecessor
+    order = who[np.lexsort((-x[who], entry_time[who]))]
+    predecessor[order[1:]] = order[:-1]
+    return predecessor
+
+
+class RuleBasedController:
+    """Virtual-vehicle mapping with FCFS sequencing (ref [56])."""
+
+    def __init__(self) -> None:
+        self._entry_time = np.full(0, NEVER)
+
+    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
+        self._entry_time = np.full(0, NEVER)
+
+    def _zone_entry_times(self, state: TrafficState, zone: np.ndarray) -> np.ndarray:
+        """Remember, per vehicle slot, when it first entered the zone."""
+        if state.slot.size and state.slot.max() >= self._entry_time.size:
+            grown = np.full(2 * (state.slot.max() + 1), NEVER)
+            grown[: self._entry_time.size] = self._entry_time
+            self._entry_time = grown
+        entry = self._entry_time[state.slot]
+        first_time = zone & np.isinf(entry)
+        entry = np.where(first_time, state.time_s, entry)
+        self._entry_time[state.slot] = np.where(zone, entry, self._entry_time[state.slot])
+        return np.where(zone, entry, NEVER)
+
+    def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
+        road, params = state.road, state.params
+        zone = in_control_zone(state)
+        entry = self._zone_entry_times(state, zone)
+        pred = sequence_predecessor(entry, road.x, zone)
+
+        has_pred = pred >= 0
+        p = np.maximum(pred, 0)
+        virtual_gap = np.maximum(road.x[p] - road.length[p] - road.x, idm.MIN_SPACING)
+        virtual_accel = idm.idm_acceleration(
+            road.speed, virtual_gap, road.speed[p],
+            desired_speed=params.desired_speed, time_headway=params.time_headway, max_accel=params.max_accel,
+        )
+        follows_virtual = zone & has_pred & (pred != state.human.own.leader)
+        accel = np.where(
+            follows_virtual,
+            np.minimum(state.human.car_following_accel, np.maximum(virtual_accel, -MAX_COOPERATIVE_DECEL)),
+            np.nan,
+        )
+
+        lateral = state.human.lateral.copy()
+        can_merge = lane_change_allowed(road, LEFT) & (road.lane == ACCEL_LANE)
+        target = neighbors_in_lane(road.lane, road.x, road.length, road.lane + 1)
+        safe = mobil.is_safe(new_follower_accel_after(road, params, target)) & (target.leader_gap > idm.MIN_GAP)
+        predecessor_clear = ~has_pred | (road.x[p] > road.x) | (road.lane[p] != RIGHT_LANE)
+        merge_now = can_merge & safe & predecessor_clear & (target.follower_gap > idm.MIN_GAP)
+        lateral = np.where(can_merge, np.where(merge_now, LEFT, 0), lateral).astype(np.int8)
+        return Actions(accel=accel[cav_index], lateral=lateral[cav_index])

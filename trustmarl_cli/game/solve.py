@@ -1,0 +1,85 @@
+"""One vectorized solver for all ego/follower pairs in a lane-change situation (Section 4.3).
+
+The game type comes from Eq 19 combined with Section 4.3.1: a cooperative game
+needs a CAV partner that accepts the invitation. Both games are solved for every
+pair (cheap, no branching per pair) and the type picks one answer per row.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from trustmarl_cli.game.cooperative import cooperative_payoffs, solve_cooperative
+from trustmarl_cli.game.noncooperative import noncooperative_payoffs, solve_noncooperative, style_probabilities
+from trustmarl_cli.game.params import GameParams
+from trustmarl_cli.game.situation import EGO_CHANGE, LaneChangeSituation, predict_outcomes
+from trustmarl_cli.trust.params import TrustParams
+
+TAU = TrustParams().tau  # τ, game-type threshold of Eq 19 (Table 2) [-]
+NEUTRAL_TRUST = TrustParams().initial_trust  # T(0), used when a method has no trust (Table 2) [-]
+
+
+class GameDecision(NamedTuple):
+    """Per pair, (N,) each: the ego's lane choice, the follower's expected response, the game type."""
+
+    ego_changes: np.ndarray
+    """True when the ego changes lanes (Table 1 column 1)."""
+    follower_response: np.ndarray
+    """Table 1 row of the follower: 0 accelerate, 1 keep, 2 decelerate, 3 change lane."""
+    cooperative: np.ndarray
+    """True for a cooperative game (Eqs 20-21), False for non-cooperative (Eqs 22-23)."""
+
+
+def game_is_cooperative(trust_ij, partner_is_cav, trust_ji=None, tau: float = TAU) -> np.ndarray:
+    """Eq 19 plus Section 4.3.1: cooperative iff the partner is a CAV, T_ij >= τ and T_ji >= τ.
+
+    T_ji is the partner's trust in the ego (its answer to the invitation); NaN or
+    None means not known, and then only T_ij decides. Humans never play cooperatively.
+    """
+    trust_ij = np.asarray(trust_ij, dtype=float)
+    accepts = np.ones(trust_ij.shape, dtype=bool)
+    if trust_ji is not None:
+        trust_ji = np.asarray(trust_ji, dtype=float)
+        accepts = np.isnan(trust_ji) | (trust_ji >= tau)
+    return np.asarray(partner_is_cav, dtype=bool) & (trust_ij >= tau) & accepts
+
+
+def follower_type_probabilities(trust_ij, partner_is_cav,
+                                params: GameParams = GameParams()) -> tuple[np.ndarray, np.ndarray]:
+    """Harsanyi (p, q), each (N, 4): design values for CAVs, the trust-inferred style for humans (Section 4.3.3)."""
+    p_human, q_human = style_probabilities(trust_ij, params)
+    cav = np.asarray(partner_is_cav, dtype=bool)[:, None]
+    return np.where(cav, np.asarray(params.cav_p), p_human), np.where(cav, np.asarray(params.cav_q), q_human)
+
+
+def solve_lane_change_games(sit: LaneChangeSituation, trust_ij, partner_is_cav, trust_ji=None,
+                            params: GameParams = GameParams(), tau: float = TAU,
+                            type_probabilities: tuple[np.ndarray, np.ndarray] | None = None) -> GameDecision:
+    """Eqs 19-23 for N pairs at once: game type, the ego's lane choice and the follower's response.
+
+    `type_probabilities` overrides the (p, q) of `follower_type_probabilities`.
+    """
+    out = predict_outcomes(sit, params)
+    cooperative = game_is_cooperative(trust_ij, partner_is_cav, trust_ji, tau)
+    ego_coop, follower_coop = solve_cooperative(cooperative_payoffs(sit, params, out))
+    P, Q = noncooperative_payoffs(sit, params, out)
+    p, q = type_probabilities or follower_type_probabilities(trust_ij, partner_is_cav, params)
+    ego_non, follower_non = solve_noncooperative(P, Q, p, q, params.noncoop_payoff)
+    ego = np.where(cooperative, ego_coop, ego_non)
+    return GameDecision(ego == EGO_CHANGE, np.where(cooperative, follower_coop, follower_non), cooperative)
+
+
+def solve_without_trust(sit: LaneChangeSituation, partner_is_cav,
+                        params: GameParams = GameParams()) -> GameDecision:
+    """The 'Game Theory' ablation (Table 3): cooperative with every CAV, non-cooperative with every human.
+
+    Humans get the type probabilities of a driver at the initial trust T(0) = 0.5.
+    """
+    n = np.asarray(partner_is_cav).shape[0]
+    neutral = np.full(n, NEUTRAL_TRUST)
+    return solve_lane_change_games(
+        sit, np.ones(n), partner_is_cav, params=params,
+        type_probabilities=follower_type_probabilities(neutral, partner_is_cav, params),
+    )

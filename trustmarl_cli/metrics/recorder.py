@@ -1,0 +1,83 @@
+"""Per-vehicle accumulators filled during the episode, indexed by vehicle slot.
+
+Slots are handed out in departure order and never reused within an episode,
+so every array grows by doubling and is updated with fancy indexing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _grow(array: np.ndarray, size: int, fill) -> np.ndarray:
+    if size <= array.size:
+        return array
+    grown = np.full(max(size, 2 * array.size), fill, dtype=array.dtype)
+    grown[: array.size] = array
+    return grown
+
+
+class VehicleRecorder:
+    """Jerk, lane changes and merge events of every vehicle."""
+
+    def __init__(self, step_length_s: float):
+        self.step_length_s = step_length_s
+        self.prev_accel = np.zeros(0)
+        self.has_prev = np.zeros(0, dtype=bool)
+        self.jerk_sum = np.zeros(0)
+        self.jerk_count = np.zeros(0, dtype=np.int64)
+        self.last_lane = np.zeros(0, dtype=np.int8)
+        self.lane_changes = np.zeros(0, dtype=np.int64)
+        self.accel_lane_entry_s = np.zeros(0)
+        self.merge_time_s = np.zeros(0)
+        self.merge_position_m = np.zeros(0)
+        self.merge_pet_s = np.zeros(0)
+        self.merge_follower_style = np.zeros(0, dtype=np.int8)
+        self.min_ttc_s = np.zeros(0)
+
+    def reserve(self, n_slots: int) -> None:
+        self.prev_accel = _grow(self.prev_accel, n_slots, 0.0)
+        self.has_prev = _grow(self.has_prev, n_slots, False)
+        self.jerk_sum = _grow(self.jerk_sum, n_slots, 0.0)
+        self.jerk_count = _grow(self.jerk_count, n_slots, 0)
+        self.last_lane = _grow(self.last_lane, n_slots, -1)
+        self.lane_changes = _grow(self.lane_changes, n_slots, 0)
+        self.accel_lane_entry_s = _grow(self.accel_lane_entry_s, n_slots, np.nan)
+        self.merge_time_s = _grow(self.merge_time_s, n_slots, np.nan)
+        self.merge_position_m = _grow(self.merge_position_m, n_slots, np.nan)
+        self.merge_pet_s = _grow(self.merge_pet_s, n_slots, np.nan)
+        self.merge_follower_style = _grow(self.merge_follower_style, n_slots, -1)
+        self.min_ttc_s = _grow(self.min_ttc_s, n_slots, np.inf)
+
+    def record_accelerations(self, slots: np.ndarray, accel: np.ndarray) -> None:
+        """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|)."""
+        valid = self.has_prev[slots]
+        jerk = np.abs(accel - self.prev_accel[slots]) / self.step_length_s
+        self.jerk_sum[slots] += np.where(valid, jerk, 0.0)
+        self.jerk_count[slots] += valid
+        self.prev_accel[slots] = accel
+        self.has_prev[slots] = True
+
+    def record_lanes(self, slots: np.ndarray, corridor_lane: np.ndarray) -> None:
+        """Count changes of corridor lane between decision steps (edge transitions keep the corridor lane)."""
+        previous = self.last_lane[slots]
+        self.lane_changes[slots] += (previous >= 0) & (previous != corridor_lane)
+        self.last_lane[slots] = corridor_lane
+
+    def record_ttc(self, slots: np.ndarray, ttc_s: np.ndarray) -> None:
+        """Keep each vehicle's smallest time to collision [s] (inf: never closing in)."""
+        np.minimum.at(self.min_ttc_s, slots, ttc_s)
+
+    def record_accel_lane_entry(self, slot: int, time_s: float) -> None:
+        if np.isnan(self.accel_lane_entry_s[slot]):
+            self.accel_lane_entry_s[slot] = time_s
+
+    def record_merge(self, slot: int, time_s: float, position_m: float, pet_s: float, follower_style: int) -> None:
+        self.merge_time_s[slot] = time_s
+        self.merge_position_m[slot] = position_m
+        self.merge_pet_s[slot] = pet_s
+        self.merge_follower_style[slot] = follower_style
+
+    def mean_abs_jerk(self, n_slots: int) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.jerk_sum[:n_slots] / self.jerk_count[:n_slots]

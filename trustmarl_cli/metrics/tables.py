@@ -1,0 +1,173 @@
+"""Episode records + SUMO's own outputs -> the episodes, vehicles and flows tables (docs/metrics.md).
+
+Only vehicles that depart inside the collection window count; the warm-up is
+excluded from every metric.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+
+from trustmarl_cli.metrics.recorder import VehicleRecorder
+from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, VEHICLES_SCHEMA
+from trustmarl_cli.sim.outputs import Collision, LoopInterval, Trips
+from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.traffic.drivers import STYLE_NAMES
+
+FLOW_GROUPS = ("upstream", "bottleneck", "ramp", "downstream")
+THROUGHPUT_GROUP = "downstream"  # mainline throughput is measured at the downstream cross-section
+
+
+@dataclass(frozen=True)
+class Roster:
+    """Static attributes of every vehicle slot of the episode."""
+
+    vehicle_id: list[str]
+    is_cav: np.ndarray
+    is_ramp: np.ndarray
+    style: np.ndarray  # style code (traffic.drivers.STYLE_NAMES)
+    depart_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class EpisodeOutputs:
+    trips: Trips
+    collisions: list[Collision]
+    loops: list[LoopInterval]
+    statistics: dict[str, int]
+
+
+def _mean(values: np.ndarray) -> float:
+    values = values[~np.isnan(values)]
+    return float(values.mean()) if values.size else float("nan")
+
+
+def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs) -> dict:
+    """Per-vehicle columns for the vehicles that departed in the collection window."""
+    scenario = job.scenario
+    n = len(roster.vehicle_id)
+    in_window = (roster.depart_s >= scenario.warmup_s) & (roster.depart_s < scenario.end_of_collection_s)
+    rows = np.flatnonzero(in_window)
+    trip_row = {v: k for k, v in enumerate(sumo_out.trips.vehicle_id)}
+    lookup = np.array([trip_row.get(roster.vehicle_id[s], -1) for s in rows], dtype=np.int64)
+    known = lookup >= 0
+    safe = np.maximum(lookup, 0)
+    arrival = np.where(known, sumo_out.trips.arrival_s[safe] if lookup.size else np.nan, np.nan)
+    travel = np.where(known, sumo_out.trips.duration_s[safe] if lookup.size else np.nan, np.nan)
+    depart = np.where(known, sumo_out.trips.depart_s[safe] if lookup.size else np.nan, roster.depart_s[rows])
+    ids = [roster.vehicle_id[s] for s in rows]
+    min_ttc = recorder.min_ttc_s[rows]
+    min_ttc = np.where(np.isinf(min_ttc), np.nan, min_ttc)
+    colliding = {c.collider for c in sumo_out.collisions} | {c.victim for c in sumo_out.collisions}
+    collision = np.array([v in colliding for v in ids], dtype=bool)
+    pet = recorder.merge_pet_s[rows]
+    with np.errstate(invalid="ignore"):
+        conflict = (min_ttc < scenario.ttc_conflict_s) | (pet < scenario.pet_conflict_s)
+    follower_style = recorder.merge_follower_style[rows]
+    return {
+        "vehicle_id": ids,
+        "vtype": np.where(roster.is_cav[rows], "cav", "hv"),
+        "origin": np.where(roster.is_ramp[rows], "ramp", "mainline"),
+        "style": np.array(STYLE_NAMES)[roster.style[rows]],
+        "depart_s": depart,
+        "arrival_s": arrival,
+        "finished": ~np.isnan(arrival),
+        "travel_time_s": travel,
+        "mean_abs_jerk_mps3": recorder.mean_abs_jerk(n)[rows],
+        "n_lane_changes": recorder.lane_changes[rows],
+        "merge_position_m": recorder.merge_position_m[rows],
+        "merge_time_s": recorder.merge_time_s[rows],
+        "merge_wait_s": recorder.merge_time_s[rows] - recorder.accel_lane_entry_s[rows],
+        "merge_follower_style": np.where(follower_style >= 0, np.array(STYLE_NAMES)[follower_style], ""),
+        "min_ttc_s": min_ttc,
+        "merge_pet_s": pet,
+        "conflict": conflict,
+        "collision": collision,
+    }
+
+
+def flow_rows(job: JobSpec, loops: list[LoopInterval]) -> dict[str, list]:
+    """Sum the lanes of each detector group per interval inside the collection window."""
+    scenario = job.scenario
+    groups: dict[tuple[str, float, float], list[LoopInterval]] = {}
+    for interval in loops:
+        if not interval.detector_id.startswith("grp_"):
+            continue
+        if interval.begin_s < scenario.warmup_s or interval.end_s > scenario.end_of_collection_s + 1e-6:
+            continue
+        group = interval.detector_id.split("_")[1]
+        groups.setdefault((group, interval.begin_s, interval.end_s), []).append(interval)
+    columns: dict[str, list] = {name: [] for name in ("group", "begin_s", "end_s", "flow_vph", "mean_speed_mps",
+                                                       "occupancy_pct")}
+    for (group, begin, end), lanes in sorted(groups.items(), key=lambda item: (FLOW_GROUPS.index(item[0][0]),
+                                                                                 item[0][1])):
+        counts = np.array([lane.vehicles for lane in lanes])
+        speeds = np.array([lane.speed_mps for lane in lanes])
+        passed = counts > 0
+        columns["group"].append(group)
+        columns["begin_s"].append(begin)
+        columns["end_s"].append(end)
+        columns["flow_vph"].append(float(sum(lane.flow_vph for lane in lanes)))
+        columns["mean_speed_mps"].append(
+            float(np.average(speeds[passed], weights=counts[passed])) if passed.any() else float("nan")
+        )
+        columns["occupancy_pct"].append(float(np.mean([lane.occupancy_pct for lane in lanes])))
+    return columns
+
+
+def episode_row(job: JobSpec, vehicles: dict, flows: dict, sumo_out: EpisodeOutputs, simulated_s: float,
+                wall_time_s: float, code_version: str, sumo_version: str) -> dict:
+    scenario = job.scenario
+    is_cav = vehicles["vtype"] == "cav"
+    merged = ~np.isnan(vehicles["merge_time_s"])
+    travel = vehicles["travel_time_s"]
+    jerk = vehicles["mean_abs_jerk_mps3"]
+    unsafe_merges = merged & (vehicles["conflict"] | vehicles["collision"])
+    n_merges = int(merged.sum())
+    in_window = [c for c in sumo_out.collisions if scenario.warmup_s <= c.time_s]
+    downstream = np.array([f for g, f in zip(flows["group"], flows["flow_vph"]) if g == THROUGHPUT_GROUP])
+    return {
+        "job_id": job.job_id,
+        "scenario_hash": job.scenario_hash,
+        "code_version": code_version,
+        "sumo_version": sumo_version,
+        "wall_time_s": wall_time_s,
+        "warmup_s": scenario.warmup_s,
+        "duration_s": scenario.duration_s,
+        "simulated_s": simulated_s,
+        "n_vehicles": int(is_cav.size),
+        "n_vehicles_hv": int((~is_cav).sum()),
+        "n_vehicles_cav": int(is_cav.sum()),
+        "n_unfinished": int((~vehicles["finished"]).sum()),
+        "n_merges": n_merges,
+        "n_collisions": len(in_window),
+        "n_conflicts": int((merged & vehicles["conflict"]).sum()),
+        "n_teleports": sumo_out.statistics["teleports"],
+        "n_emergency_brakings": sumo_out.statistics["emergency_brakings"],
+        "collision_rate_pct": 100.0 * unsafe_merges.sum() / n_merges if n_merges else float("nan"),
+        "mean_travel_time_s": _mean(travel),
+        "mean_travel_time_hv_s": _mean(travel[~is_cav]),
+        "mean_travel_time_cav_s": _mean(travel[is_cav]),
+        "mean_abs_jerk_mps3": _mean(jerk),
+        "mean_abs_jerk_hv_mps3": _mean(jerk[~is_cav]),
+        "mean_abs_jerk_cav_mps3": _mean(jerk[is_cav]),
+        "mean_merge_wait_s": _mean(vehicles["merge_wait_s"][merged]),
+        "mainline_throughput_vph": _mean(downstream) if downstream.size else float("nan"),
+    }
+
+
+def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs,
+                 simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str) -> dict[str, pa.Table]:
+    vehicles = vehicle_columns(job, roster, recorder, sumo_out)
+    flows = flow_rows(job, sumo_out.loops)
+    episode = episode_row(job, vehicles, flows, sumo_out, simulated_s, wall_time_s, code_version, sumo_version)
+    n_vehicles = len(vehicles["vehicle_id"])
+    n_flows = len(flows["group"])
+    return {
+        "episodes": pa.Table.from_pylist([episode], schema=EPISODES_SCHEMA),
+        "vehicles": pa.table({"job_id": [job.job_id] * n_vehicles, **vehicles}, schema=VEHICLES_SCHEMA),
+        "flows": pa.table({"job_id": [job.job_id] * n_flows, **flows}, schema=FLOWS_SCHEMA),
+    }

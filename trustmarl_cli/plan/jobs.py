@@ -1,0 +1,51 @@
+"""Expand an experiment matrix into its jobs, one SUMO episode each.
+
+Expansion is pure and its count is known up front (methods x penetrations x
+densities x seeds), so `--dry-run` shows exactly what a run will do. Method
+names are checked here, before anything is written, because the spec models
+cannot see the controller registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from itertools import product
+
+from trustmarl_cli import control
+from trustmarl_cli.errors import UnknownMethodError
+from trustmarl_cli.spec.models import JobSpec, MatrixSpec
+
+
+def check_methods(methods: Iterable[str], known: Iterable[str]) -> None:
+    """Raise UnknownMethodError naming the first unknown entry as `methods[i]`."""
+    known_sorted = sorted(known)
+    for index, method in enumerate(methods):
+        if method not in known_sorted:
+            raise UnknownMethodError(
+                f"methods[{index}]: unknown method {method!r}; known: {', '.join(known_sorted)}"
+            )
+
+
+def expand_matrix(
+    matrix: MatrixSpec, code_version: str, *, known_methods: Iterable[str] | None = None
+) -> list[JobSpec]:
+    """Return every job of the matrix, ordered methods x penetrations x densities x seeds.
+
+    `known_methods` defaults to the controller registry; passing it keeps the
+    expansion usable (and testable) without importing any controller.
+    """
+    known = control.available_methods() if known_methods is None else list(known_methods)
+    check_methods(matrix.methods, known)
+    return [
+        JobSpec(
+            method=method,
+            penetration=penetration,
+            density=density,
+            seed=seed,
+            scenario=matrix.scenario,
+            code_version=code_version,
+        )
+        for method, penetration, density, seed in product(
+            matrix.methods, matrix.penetrations, matrix.densities, matrix.seeds
+        )
+    ]

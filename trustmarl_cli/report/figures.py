@@ -1,0 +1,218 @@
+"""The report's PNG figures: the Figure 5-style metric grid and the Figure 7-style flow plot.
+
+Each function builds a `matplotlib.figure.Figure` bound to an Agg canvas inside
+the call. That selects the Agg backend for this figure only, without
+`matplotlib.use` or pyplot: importing this module changes no global state, the
+report renders on a headless machine, and no figure stays registered in pyplot
+after the file is written. matplotlib itself is imported inside the functions so
+that importing the report package stays cheap.
+
+Both functions take the statistics as DataFrames (from `stats`) and draw
+missing values as gaps, never failing on them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from trustmarl_cli.report.stats import CI_LEVEL, METRICS
+
+FLOW_GROUPS: dict[str, str] = {
+    "bottleneck": "Bottleneck flow",
+    "ramp": "Ramp inflow",
+    "downstream": "Mainline downstream throughput",
+}
+"""Detector groups of the flow plot, left to right, with their titles (paper Figure 7)."""
+
+SHARED_ZERO_LABEL = "all methods (0 % CAV, same traffic)"
+MISSING_LABEL = "missing cell"
+
+
+def method_colors(methods: Sequence[str]) -> dict[str, tuple[float, float, float, float]]:
+    """A stable colour per method (tab10 in sorted order), shared by both figures."""
+    from matplotlib import colormaps
+
+    palette = colormaps["tab10"]
+    return {method: palette(i % 10) for i, method in enumerate(sorted(methods))}
+
+
+def plot_metric_grid(
+    cells: pd.DataFrame,
+    out_path: Path,
+    *,
+    shared_zero: pd.DataFrame | None = None,
+    colors: Mapping[str, tuple] | None = None,
+    level: float = CI_LEVEL,
+) -> Path:
+    """Write the metric x density grid: mean over seeds per method against penetration, CI shaded.
+
+    `cells` holds `stats.summarize_cells` rows (missing cells as NaN rows are fine).
+    With `shared_zero` (one row per density from `stats.pooled_zero_penetration`),
+    the 0 % cells of the methods are not drawn; one black marker with its error
+    bar stands for all of them, and a dotted line joins it to each method's
+    first CAV penetration so the trend from 0 % stays readable.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    methods = sorted(cells["method"].unique())
+    colors = dict(colors) if colors is not None else method_colors(methods)
+    densities = sorted(cells["density"].unique())
+    penetrations = sorted(cells["penetration"].unique())
+    fig = Figure(figsize=(4.0 * max(len(densities), 1) + 0.5, 8.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(METRICS), max(len(densities), 1), squeeze=False, sharex=True)
+    for col, density in enumerate(densities):
+        for row, (metric, label) in enumerate(METRICS.items()):
+            ax = axes[row][col]
+            in_density = cells[cells["density"] == density]
+            for method in methods:
+                _draw_method(ax, in_density[in_density["method"] == method], metric, method, colors[method],
+                             shared_zero, density)
+            if shared_zero is not None:
+                _draw_shared_zero(ax, shared_zero[shared_zero["density"] == density], metric)
+            if row == 0:
+                ax.set_title(f"density {density:g} veh/h")
+            if col == 0:
+                ax.set_ylabel(label)
+            if row == len(METRICS) - 1:
+                ax.set_xlabel("CAV penetration (%)")
+            ax.set_xticks(penetrations)
+            ax.grid(True, alpha=0.3)
+    handles, labels = _unique_legend(axes)
+    fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 2 * len(densities), 4),
+               frameon=False, title=f"mean over seeds, band and bar: {level * 100:g} % CI (Student t)")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
+def _draw_method(ax, rows: pd.DataFrame, metric: str, method: str, color, shared_zero, density) -> None:
+    """One method's line, markers and CI band in one panel; NaN cells leave gaps."""
+    rows = rows.sort_values("penetration")
+    if shared_zero is not None:
+        rows = rows[rows["penetration"] != 0.0]
+    x = rows["penetration"].to_numpy(dtype=float)
+    mean = rows[f"{metric}_mean"].to_numpy(dtype=float)
+    half = rows[f"{metric}_ci_half_width"].to_numpy(dtype=float)
+    ax.plot(x, mean, marker="o", color=color, label=method)
+    ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.2, linewidth=0)
+    gaps = x[~np.isfinite(mean)]
+    if gaps.size:  # a missing cell is shown, not just left out: a cross on the x axis
+        ax.plot(gaps, np.full(gaps.size, 0.03), linestyle="none", marker="x", markersize=8, color=color,
+                transform=ax.get_xaxis_transform(), clip_on=False, label=MISSING_LABEL)
+    if shared_zero is None:
+        return
+    zero = shared_zero[shared_zero["density"] == density]
+    finite = np.isfinite(mean)
+    if zero.empty or not finite.any():
+        return
+    first = int(np.argmax(finite))
+    ax.plot([0.0, x[first]], [float(zero[f"{metric}_mean"].iloc[0]), mean[first]], linestyle=":",
+            color=color, linewidth=1.0)
+
+
+def _draw_shared_zero(ax, zero: pd.DataFrame, metric: str) -> None:
+    if zero.empty or math.isnan(float(zero[f"{metric}_mean"].iloc[0])):
+        return
+    half = float(zero[f"{metric}_ci_half_width"].iloc[0])
+    ax.errorbar([0.0], [float(zero[f"{metric}_mean"].iloc[0])], yerr=None if math.isnan(half) else [half],
+                fmt="D", color="black", capsize=4, markersize=7, zorder=5, label=SHARED_ZERO_LABEL)
+
+
+def _unique_legend(axes) -> tuple[list, list[str]]:
+    """Legend entries of all panels, each label once (a method may be absent in some panels)."""
+    seen: dict[str, object] = {}
+    for ax in np.ravel(axes):
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(label, handle)
+    ordered = sorted(seen, key=lambda label: (label == MISSING_LABEL, label == SHARED_ZERO_LABEL, label))
+    handles = [seen[label] for label in ordered]
+    if MISSING_LABEL in seen:  # the first missing method's colour would suggest the entry is about that method
+        from matplotlib.lines import Line2D
+
+        handles[-1] = Line2D([], [], linestyle="none", marker="x", markersize=8, color="grey")
+    return handles, ordered
+
+
+def mean_flows(flows: pd.DataFrame, *, density: float, penetration: float) -> pd.DataFrame:
+    """Mean flow over seeds per method, group and interval of one (density, penetration) cell.
+
+    Columns: method, group, begin_s, end_s, flow_vph, n_seeds. Pure; the flow
+    plot draws exactly this frame.
+    """
+    cell = flows[(flows["density"] == density) & (flows["penetration"] == penetration)]
+    if cell.empty:
+        return pd.DataFrame(columns=["method", "group", "begin_s", "end_s", "flow_vph", "n_seeds"])
+    per_seed = cell.groupby(["method", "group", "begin_s", "end_s", "seed"], as_index=False)["flow_vph"].mean()
+    return (
+        per_seed.groupby(["method", "group", "begin_s", "end_s"], as_index=False)
+        .agg(flow_vph=("flow_vph", "mean"), n_seeds=("seed", "nunique"))
+        .sort_values(["method", "group", "begin_s"], ignore_index=True)
+    )
+
+
+def plot_flows(
+    flows: pd.DataFrame,
+    out_path: Path,
+    *,
+    density: float,
+    penetration: float,
+    colors: Mapping[str, tuple] | None = None,
+    groups: Mapping[str, str] = FLOW_GROUPS,
+) -> Path:
+    """Write flow (veh/h) over time, one panel per detector group, one line per method (mean over seeds).
+
+    `flows` is the flows table as loaded; a group or method without data at
+    this (density, penetration) is left out of its panel, and an empty panel
+    says "no data" instead of failing.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    means = mean_flows(flows, density=density, penetration=penetration)
+    methods = sorted(means["method"].unique())
+    colors = dict(colors) if colors is not None else method_colors(methods)
+    hours = bool(len(means)) and float(means["end_s"].max()) >= 2 * 3600.0
+    scale, unit = (3600.0, "h") if hours else (60.0, "min")
+    fig = Figure(figsize=(4.2 * len(groups) + 0.5, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(groups), squeeze=False)[0]
+    for ax, (group, title) in zip(axes, groups.items(), strict=True):
+        in_group = means[means["group"] == group]
+        for method in methods:
+            rows = in_group[in_group["method"] == method]
+            if rows.empty:
+                continue
+            middle = 0.5 * (rows["begin_s"] + rows["end_s"]) / scale
+            n = int(rows["n_seeds"].max())
+            ax.plot(middle, rows["flow_vph"], color=colors.get(method, "grey"), label=f"{method} (n={n})")
+        if in_group.empty:
+            ax.text(0.5, 0.5, f"no data for group '{group}'", ha="center", va="center", transform=ax.transAxes,
+                    color="grey")
+        else:
+            ax.legend(fontsize="small", frameon=False)
+        ax.set_title(title)
+        ax.set_xlabel(f"simulation time ({unit}, interval midpoint)")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("flow (veh/h)")
+    fig.suptitle(f"Flow over time, density {density:g} veh/h, {penetration:g} % CAV, mean over seeds (n)")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
+__all__ = [
+    "FLOW_GROUPS",
+    "MISSING_LABEL",
+    "SHARED_ZERO_LABEL",
+    "mean_flows",
+    "method_colors",
+    "plot_flows",
+    "plot_metric_grid",
+]

@@ -1,0 +1,175 @@
+"""Per-cell statistics over seeds: mean, number of seeds, Student-t confidence interval.
+
+A cell is one (method, penetration, density) combination; its seeds are the
+independent replications (Section 5.1: ten seeds, Section 5.2: 90 % intervals).
+The interval is `mean +- t_{(1+level)/2, n-1} * s / sqrt(n)` with the sample
+standard deviation `s`: with 10 seeds or fewer the normal quantile would make
+the interval too narrow (1.645 against 1.833 at n = 10). A single seed has no
+spread estimate, so its half-width is NaN rather than zero.
+
+The quantile is computed here, from the closed-form Student-t distribution for
+integer degrees of freedom, because the project does not depend on scipy.
+
+Everything here is a pure function of DataFrames; nothing reads or writes files.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+CI_LEVEL = 0.90
+"""Confidence level of every interval in the report (the paper's 90 %)."""
+
+METRICS: dict[str, str] = {
+    "collision_rate_pct": "Collision rate (%)",
+    "mean_travel_time_s": "Mean travel time (s)",
+    "mean_abs_jerk_mps3": "Mean absolute jerk (m/s³)",
+}
+"""Episode metrics of the Figure 5 grid, in row order, with their axis labels."""
+
+CELL_KEYS = ["method", "penetration", "density"]
+ALL_METHODS = "all methods"
+"""Method label of the pooled 0 % penetration cells (no CAVs, so one traffic)."""
+
+
+def t_quantile(q: float, df: int) -> float:
+    """The `q` quantile (0.5 < q < 1) of Student's t with integer `df` >= 1 degrees of freedom."""
+    if not 0.5 < q < 1.0:
+        raise ValueError(f"q must lie in (0.5, 1), got {q}")
+    if df < 1 or int(df) != df:
+        raise ValueError(f"df must be a positive integer, got {df}")
+    target = 2.0 * q - 1.0  # P(|T| <= t)
+    low, high = 0.0, 1.0
+    while _t_central_probability(high, int(df)) < target:
+        high *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (low + high)
+        if _t_central_probability(mid, int(df)) < target:
+            low = mid
+        else:
+            high = mid
+        if high - low <= 1e-12 * high:
+            break
+    return 0.5 * (low + high)
+
+
+def _t_central_probability(t: float, df: int) -> float:
+    """P(|T| <= t) for Student's t with integer df (Abramowitz and Stegun 26.7.3 and 26.7.4)."""
+    theta = math.atan(t / math.sqrt(df))
+    sin, cos2 = math.sin(theta), math.cos(theta) ** 2
+    if df == 1:
+        return 2.0 * theta / math.pi
+    if df % 2 == 0:
+        term, total = 1.0, 1.0
+        for k in range(1, df // 2):
+            term *= cos2 * (2 * k - 1) / (2 * k)
+            total += term
+        return sin * total
+    term, total = 1.0, 1.0
+    for k in range(1, (df - 1) // 2):
+        term *= cos2 * (2 * k) / (2 * k + 1)
+        total += term
+    return 2.0 / math.pi * (theta + sin * math.cos(theta) * total)
+
+
+def ci_half_width(values: Iterable[float], level: float = CI_LEVEL) -> float:
+    """Half-width of the Student-t `level` interval of the mean of `values` (NaNs dropped).
+
+    NaN for fewer than two values: one seed says nothing about the spread.
+    """
+    data = np.asarray(list(values), dtype=float)
+    data = data[~np.isnan(data)]
+    if data.size < 2:
+        return math.nan
+    std_error = float(np.std(data, ddof=1)) / math.sqrt(data.size)
+    return t_quantile(0.5 + level / 2.0, data.size - 1) * std_error
+
+
+def summarize_cells(
+    episodes: pd.DataFrame, metrics: Sequence[str] = tuple(METRICS), level: float = CI_LEVEL
+) -> pd.DataFrame:
+    """One row per observed cell: `n_seeds`, and `<metric>_mean`, `<metric>_ci_half_width`, `<metric>_n`.
+
+    Seeds, not rows, are the replications: if a seed has several episodes in a
+    cell (two job ids, e.g. after a code change) they are averaged first, so
+    such a seed is not counted twice. `<metric>_n` counts the seeds with a
+    value for that metric (a metric can be NaN, e.g. no merges).
+    """
+    columns = ["n_seeds"] + [f"{m}_{s}" for m in metrics for s in ("mean", "ci_half_width", "n")]
+    if episodes.empty:
+        return pd.DataFrame(columns=CELL_KEYS + columns)
+    per_seed = episodes.groupby(CELL_KEYS + ["seed"], as_index=False)[list(metrics)].mean()
+    rows = []
+    for key, group in per_seed.groupby(CELL_KEYS, sort=True):
+        row = dict(zip(CELL_KEYS, key, strict=True), n_seeds=len(group))
+        for metric in metrics:
+            values = group[metric].dropna()
+            row[f"{metric}_mean"] = float(values.mean()) if len(values) else math.nan
+            row[f"{metric}_ci_half_width"] = ci_half_width(values, level)
+            row[f"{metric}_n"] = len(values)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=CELL_KEYS + columns)
+
+
+def complete_cells(
+    cells: pd.DataFrame,
+    methods: Sequence[str],
+    penetrations: Sequence[float],
+    densities: Sequence[float],
+) -> pd.DataFrame:
+    """`cells` over the full cross product of the axes; absent cells get n_seeds 0 and NaN values.
+
+    The added `missing` column is True for those, so a table or plot can show
+    a gap as a gap instead of silently dropping the combination.
+    """
+    grid = pd.MultiIndex.from_product(
+        [list(methods), [float(p) for p in penetrations], [float(d) for d in densities]], names=CELL_KEYS
+    )
+    indexed = cells.set_index(CELL_KEYS)
+    full = indexed.reindex(grid).reset_index()
+    full["n_seeds"] = full["n_seeds"].fillna(0).astype(int)
+    full.insert(full.columns.get_loc("n_seeds") + 1, "missing", ~grid.isin(indexed.index))
+    for column in [c for c in full.columns if c.endswith("_n")]:
+        full[column] = full[column].fillna(0).astype(int)
+    return full
+
+
+def zero_penetration_differs(
+    episodes: pd.DataFrame, metrics: Sequence[str] = tuple(METRICS), rtol: float = 1e-6
+) -> bool:
+    """Whether methods disagree at 0 % penetration on a seed and density they share.
+
+    With no CAVs every method drives the same traffic for a given seed, so the
+    values must agree; if they do not, the difference is a finding (a controller
+    or seeding bug) and the report must show it rather than pool it away.
+    Seeds that only one method ran give no evidence either way.
+    """
+    zero = episodes[episodes["penetration"] == 0.0]
+    if zero.empty:
+        return False
+    per_seed = zero.groupby(["method", "density", "seed"], as_index=False)[list(metrics)].mean()
+    for _, group in per_seed.groupby(["density", "seed"]):
+        if len(group) < 2:
+            continue
+        for metric in metrics:
+            values = group[metric].to_numpy(dtype=float)
+            if not np.all(np.isclose(values, values[0], rtol=rtol, atol=1e-12, equal_nan=True)):
+                return True
+    return False
+
+
+def pooled_zero_penetration(
+    episodes: pd.DataFrame, metrics: Sequence[str] = tuple(METRICS), level: float = CI_LEVEL
+) -> pd.DataFrame:
+    """Cells at 0 % penetration with all methods pooled, one row per density, method `ALL_METHODS`.
+
+    Pooling averages the (identical) per-seed values of the methods, and a seed
+    run by only one method still counts, so the shared point uses every seed.
+    """
+    zero = episodes[episodes["penetration"] == 0.0]
+    return summarize_cells(zero.assign(method=ALL_METHODS), metrics, level)
+

@@ -1,0 +1,107 @@
+"""The libsumo simulation handle: start, step, read state into arrays, apply commands.
+
+libsumo allows one simulation per process (a second start silently replaces
+the first), so a session is a context manager that always closes. State is
+read with direct getters, the cheapest measured way (docs: sumo-facts).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from trustmarl_cli.errors import SimulationError
+from trustmarl_cli.sim.network import sumo_binary
+
+# laneChangeMode 512: no lane change of SUMO's own; a commanded change still
+# respects other drivers' safe gaps and adapts the ego's speed (sumo-facts).
+EXTERNAL_LANE_CHANGES = 512
+# speedMode 31: all safety checks on, so SUMO's IDM bounds commanded accelerations.
+SAFE_SPEED_MODE = 31
+
+
+class SumoSession:
+    """A running libsumo simulation; read and command it through plain arrays."""
+
+    def __init__(self, sumo_args: Sequence[str]):
+        import libsumo  # only sim/ imports libsumo
+
+        self._sumo = libsumo
+        self._args = [str(sumo_binary("sumo")), *sumo_args]
+        vehicle = libsumo.vehicle
+        self._get_accel = vehicle.getAcceleration
+        self._get_lane = vehicle.getLaneID
+        self._get_pos = vehicle.getLanePosition
+        self._get_speed = vehicle.getSpeed
+        self._open = False
+
+    def __enter__(self) -> SumoSession:
+        try:
+            self._sumo.start(self._args)
+        except Exception as exc:  # libsumo raises its own unpicklable types
+            raise SimulationError(f"SUMO failed to start: {exc}") from None
+        self._open = True
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        if self._open:
+            self._open = False
+            self._sumo.close()
+
+    # --- time -----------------------------------------------------------------
+    def step(self) -> None:
+        self._sumo.simulationStep()
+
+    def time(self) -> float:
+        return self._sumo.simulation.getTime()
+
+    def departed(self) -> tuple[str, ...]:
+        return self._sumo.simulation.getDepartedIDList()
+
+    def arrived(self) -> tuple[str, ...]:
+        return self._sumo.simulation.getArrivedIDList()
+
+    def collisions_this_step(self) -> list[tuple[str, str, str]]:
+        """(collider, victim, lane) of every collision in the last step."""
+        return [(c.collider, c.victim, c.lane) for c in self._sumo.simulation.getCollisions()]
+
+    # --- reading state ---------------------------------------------------------
+    def accelerations(self, ids: Sequence[str]) -> np.ndarray:
+        return np.fromiter(map(self._get_accel, ids), dtype=float, count=len(ids))
+
+    def lanes(self, ids: Sequence[str]) -> list[str]:
+        return list(map(self._get_lane, ids))
+
+    def positions(self, ids: Sequence[str]) -> np.ndarray:
+        return np.fromiter(map(self._get_pos, ids), dtype=float, count=len(ids))
+
+    def speeds(self, ids: Sequence[str]) -> np.ndarray:
+        return np.fromiter(map(self._get_speed, ids), dtype=float, count=len(ids))
+
+    def leader(self, veh_id: str, distance_m: float) -> tuple[str, float] | None:
+        found = self._sumo.vehicle.getLeader(veh_id, distance_m)
+        return found if found and found[0] else None
+
+    def follower(self, veh_id: str, distance_m: float) -> tuple[str, float] | None:
+        found = self._sumo.vehicle.getFollower(veh_id, distance_m)
+        return found if found and found[0] else None
+
+    # --- commands ----------------------------------------------------------------
+    def hand_over_lane_changes(self, ids: Sequence[str]) -> None:
+        """Python decides every lane change of these vehicles; SUMO keeps its safety checks."""
+        vehicle = self._sumo.vehicle
+        for veh_id in ids:
+            vehicle.setLaneChangeMode(veh_id, EXTERNAL_LANE_CHANGES)
+            vehicle.setSpeedMode(veh_id, SAFE_SPEED_MODE)
+
+    def change_lanes(self, ids: Sequence[str], lane_indices: Sequence[int], duration_s: float) -> None:
+        change = self._sumo.vehicle.changeLane
+        for veh_id, lane_index in zip(ids, lane_indices):
+            change(veh_id, int(lane_index), duration_s)
+
+    def set_accelerations(self, ids: Sequence[str], accelerations: np.ndarray, duration_s: float) -> None:
+        """Hold each acceleration for `duration_s`; SUMO's safe speed still bounds it."""
+        set_accel = self._sumo.vehicle.setAcceleration
+        for veh_id, accel in zip(ids, accelerations.tolist()):
+            set_accel(veh_id, accel, duration_s)

@@ -1,0 +1,1 @@
+"""Human-driver models: IDM, MOBIL, neighbour search and driver traits (pure, vectorized)."""

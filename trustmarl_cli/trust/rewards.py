@@ -1,0 +1,86 @@
+"""Rewards shaped by trust (Section 3.2): self reward (Eqs 8-11), cooperative reward (Eq 12),
+cooperation factor λ (Eq 13) and total reward (Eq 7).
+
+Per-vehicle arrays are in slot order; per-pair arrays come with index arrays
+`pair_i` (the CAV) and `pair_j` (its neighbour) into those slots.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trustmarl_cli.trust.params import TrustParams
+
+_DEFAULTS = TrustParams()
+
+
+def safety_reward(headway_m, d_safe_m: float = _DEFAULTS.d_safe_m) -> np.ndarray:
+    """Eq 9: -1[d_headway < d_safe]; pass +inf (or NaN) as headway when there is no leader [-]."""
+    return -(np.asarray(headway_m, dtype=float) < d_safe_m).astype(float)
+
+
+def comfort_reward(jerk_mps3) -> np.ndarray:
+    """Eq 10: -|da/dt| [m/s^3]."""
+    return -np.abs(np.asarray(jerk_mps3, dtype=float))
+
+
+def efficiency_reward(speed_mps, v_desired_mps: float = _DEFAULTS.v_desired_mps) -> np.ndarray:
+    """Eq 11: -|v - v_desired| [m/s]."""
+    return -np.abs(np.asarray(speed_mps, dtype=float) - v_desired_mps)
+
+
+def self_reward(headway_m, jerk_mps3, speed_mps, params: TrustParams = _DEFAULTS) -> np.ndarray:
+    """Eq 8: w_s r_safety + w_c r_comfort + w_e r_efficiency, per vehicle."""
+    return (
+        params.w_safety * safety_reward(headway_m, params.d_safe_m)
+        + params.w_comfort * comfort_reward(jerk_mps3)
+        + params.w_efficiency * efficiency_reward(speed_mps, params.v_desired_mps)
+    )
+
+
+def cooperative_reward(pair_i, pair_j, pair_trust, r_self) -> np.ndarray:
+    """Eq 12: Σ_j T_ij R_j^self / Z_i with Z_i = Σ_j T_ij, per slot i.
+
+    `r_self` holds R^self of every slot; the result has the same shape. Where Z_i = 0
+    (no neighbour, or all T_ij = 0) we return R_i^self itself, so Eq 7 reduces to the
+    self reward instead of rewarding isolation (docs/decisions/trust_game.md).
+    """
+    r_self = np.asarray(r_self, dtype=float)
+    pair_i, pair_j = np.asarray(pair_i, dtype=np.int64), np.asarray(pair_j, dtype=np.int64)
+    pair_trust = np.asarray(pair_trust, dtype=float)
+    weighted = np.bincount(pair_i, weights=pair_trust * r_self[pair_j], minlength=r_self.size)
+    z = np.bincount(pair_i, weights=pair_trust, minlength=r_self.size)
+    return np.divide(weighted, z, out=r_self.copy(), where=z > 0.0)
+
+
+def cooperation_factor(trust_of_partner, tau: float = _DEFAULTS.tau) -> np.ndarray:
+    """Eq 13: λ = min(1, max(0, (T_ij - τ) / (1 - τ))) [-].
+
+    The paper leaves j open. Pass `trust_for_cooperation_factor(...)`: T towards the
+    current interaction partner (leader or target-lane follower) when there is one,
+    else the mean T over neighbours in scan range.
+    """
+    return np.clip((np.asarray(trust_of_partner, dtype=float) - tau) / (1.0 - tau), 0.0, 1.0)
+
+
+def mean_neighbour_trust(pair_i, pair_trust, n_slots: int) -> np.ndarray:
+    """Plain mean of T_ij over each i's neighbours in scan range; NaN where i has none [-]."""
+    pair_i = np.asarray(pair_i, dtype=np.int64)
+    total = np.bincount(pair_i, weights=np.asarray(pair_trust, dtype=float), minlength=n_slots)
+    count = np.bincount(pair_i, minlength=n_slots).astype(float)
+    return np.divide(total, count, out=np.full(n_slots, np.nan), where=count > 0)
+
+
+def trust_for_cooperation_factor(partner_trust, neighbour_mean_trust,
+                                 initial_trust: float = _DEFAULTS.initial_trust) -> np.ndarray:
+    """The T_ij entering Eq 13: the partner's (NaN = no partner), else the neighbour mean, else T(0) [-]."""
+    partner_trust = np.asarray(partner_trust, dtype=float)
+    neighbour_mean_trust = np.asarray(neighbour_mean_trust, dtype=float)
+    fallback = np.where(np.isnan(neighbour_mean_trust), initial_trust, neighbour_mean_trust)
+    return np.where(np.isnan(partner_trust), fallback, partner_trust)
+
+
+def total_reward(r_self, r_coop, lam) -> np.ndarray:
+    """Eq 7: (1 - λ) R^self + λ R^coop."""
+    lam = np.asarray(lam, dtype=float)
+    return (1.0 - lam) * np.asarray(r_self, dtype=float) + lam * np.asarray(r_coop, dtype=float)

@@ -1,0 +1,142 @@
+"""Trust update (Eq 17), the cooperation signal δ (Eq 18), and memory of T_ij per vehicle pair.
+
+Pairs are two integer arrays `i` (the trusting CAV) and `j` (the trusted
+neighbour), both vehicle slots: small integers that the simulation layer hands
+out and reuses when vehicles leave. `PairMemory` is a dense slot-by-slot
+table, NaN meaning "never met"; see docs/decisions/trust_game.md for why a
+dense table rather than a sorted key array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trustmarl_cli.trust.params import TrustParams
+
+_DEFAULTS = TrustParams()
+LEADER_BRAKE_THRESHOLD = _DEFAULTS.leader_brake_threshold_mps2  # [m/s^2]
+GAP_TOLERANCE = _DEFAULTS.gap_tolerance_m  # [m]
+INITIAL_CAPACITY = 256  # vehicle slots allocated up front; the table doubles when a larger slot arrives [-]
+
+
+def update_trust(trust: np.ndarray, delta: np.ndarray, alpha_hat: float = _DEFAULTS.alpha_hat) -> np.ndarray:
+    """Eq 17: T_ij(t+1) = (1 - α̂) T_ij(t) + α̂ δ(a_j^t), elementwise over pairs [-]."""
+    return (1.0 - alpha_hat) * np.asarray(trust, dtype=float) + alpha_hat * np.asarray(delta, dtype=float)
+
+
+def delta_leader(leader_decel, leader_has_reason, threshold: float = LEADER_BRAKE_THRESHOLD) -> np.ndarray:
+    """Eq 18 for i's leader j: 1 unless j braked harder than `threshold` [m/s^2] with no reason ahead of it.
+
+    `leader_decel` is j's deceleration, positive when braking (pass -acceleration) [m/s^2];
+    `leader_has_reason` says j itself had a cause to brake (its own leader close or braking,
+    a lane end, a stop), as judged by the simulation layer.
+    """
+    unprovoked_brake = (np.asarray(leader_decel, dtype=float) > threshold) & ~np.asarray(leader_has_reason, bool)
+    return np.where(unprovoked_brake, 0.0, 1.0)
+
+
+def delta_target_follower(gap_change_m, tolerance: float = GAP_TOLERANCE) -> np.ndarray:
+    """Eq 18 for the target-lane follower j while i wants to change: 1 if j kept or opened the gap.
+
+    `gap_change_m` is gap(t) - gap(t-1) between j's front and i's rear over one interaction
+    step [m]; closing it by more than `tolerance` [m] earns 0.
+    """
+    return np.where(np.asarray(gap_change_m, dtype=float) >= -tolerance, 1.0, 0.0)
+
+
+def pairs_in_scan_range(x_m, is_owner, scan_range_m: float = _DEFAULTS.scan_range_m):
+    """N_i(t) of Eq 12: every (i, j), i an owner (a CAV), j != i, with |x_i - x_j| <= d_s.
+
+    `x_m` is each vehicle's corridor position [m] (slot order); returns two int arrays,
+    grouped by i. One sort and two searchsorted calls, no loop over vehicles.
+    """
+    x = np.asarray(x_m, dtype=float)
+    order = np.argsort(x, kind="stable")
+    x_sorted = x[order]
+    owners = np.flatnonzero(np.asarray(is_owner, dtype=bool))
+    lo = np.searchsorted(x_sorted, x[owners] - scan_range_m, side="left")
+    hi = np.searchsorted(x_sorted, x[owners] + scan_range_m, side="right")
+    counts = hi - lo
+    pair_i = np.repeat(owners, counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    ranks = np.arange(counts.sum()) - starts + np.repeat(lo, counts)
+    pair_j = order[ranks]
+    not_self = pair_i != pair_j
+    return pair_i[not_self], pair_j[not_self]
+
+
+class PairMemory:
+    """T_ij remembered per slot pair while both vehicles stay in the network (Section 4.2.1).
+
+    Dense (capacity x capacity) float table, NaN = never met. Memory stays bounded
+    because slots are reused: call `forget` for departed vehicles before their slot
+    is handed to a new vehicle.
+    """
+
+    def __init__(self, capacity: int = INITIAL_CAPACITY, initial_trust: float = _DEFAULTS.initial_trust):
+        self._table = np.full((capacity, capacity), np.nan)
+        self.initial_trust = float(initial_trust)
+
+    @property
+    def capacity(self) -> int:
+        """Number of vehicle slots the table holds now [-]."""
+        return self._table.shape[0]
+
+    @property
+    def n_known(self) -> int:
+        """Number of pairs with a remembered value [-]."""
+        return int(np.count_nonzero(~np.isnan(self._table)))
+
+    def known(self, i, j) -> np.ndarray:
+        """Whether each pair (i, j) has a remembered value."""
+        i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+        inside = (i < self.capacity) & (j < self.capacity)
+        out = np.zeros(i.shape, dtype=bool)
+        out[inside] = ~np.isnan(self._table[i[inside], j[inside]])
+        return out
+
+    def lookup(self, i, j) -> np.ndarray:
+        """T_ij for each pair; pairs never met get the initial trust T_ij(0) (Table 2)."""
+        i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+        inside = (i < self.capacity) & (j < self.capacity)
+        out = np.full(i.shape, self.initial_trust)
+        stored = self._table[i[inside], j[inside]]
+        out[inside] = np.where(np.isnan(stored), self.initial_trust, stored)
+        return out
+
+    def write(self, i, j, values) -> None:
+        """Store T_ij for each pair (the last value wins if a pair repeats)."""
+        i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+        if i.size:
+            self._ensure_capacity(int(max(i.max(), j.max())) + 1)
+        self._table[i, j] = values
+
+    def forget(self, slots) -> None:
+        """Drop every pair involving a departed vehicle, as truster and as trusted."""
+        slots = np.asarray(slots, dtype=np.int64)
+        slots = slots[slots < self.capacity]
+        self._table[slots, :] = np.nan
+        self._table[:, slots] = np.nan
+
+    def _ensure_capacity(self, needed: int) -> None:
+        if needed <= self.capacity:
+            return
+        grown = np.full((max(needed, 2 * self.capacity),) * 2, np.nan)
+        grown[: self.capacity, : self.capacity] = self._table
+        self._table = grown
+
+
+def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float = _DEFAULTS.alpha_hat) -> np.ndarray:
+    """Eq 17 applied to remembered trust: look up T_ij, update with δ, write back, return the new T_ij.
+
+    Each pair must appear at most once per call: combine the δ of a pair's several
+    roles (e.g. with np.minimum) before calling.
+    """
+    i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+    if i.size:
+        keys = np.sort(i * (int(j.max()) + 1) + j)
+        if np.any(keys[1:] == keys[:-1]):
+            raise ValueError("observe_interactions: a pair (i, j) appears more than once")
+    new = update_trust(memory.lookup(i, j), delta, alpha_hat)
+    memory.write(i, j, new)
+    return new
