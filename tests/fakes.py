@@ -6,7 +6,9 @@ in seconds without libsumo.
 
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
 import sys
 import threading
 import time
@@ -19,6 +21,8 @@ from trustmarl_cli.spec.models import JobSpec, MatrixSpec, ScenarioSpec
 
 KNOWN_METHODS = ["human", "rule-based"]
 FAILING_SEED = 1
+STATE_ENV = "TRUSTMARL_TEST_STATE"  # a folder where fakes leave markers (attempts, pids, "holding")
+OUT_ENV = "TRUSTMARL_TEST_OUT"  # the results folder, for the fake that freezes mid-write
 
 
 def tiny_matrix(**overrides) -> MatrixSpec:
@@ -78,7 +82,10 @@ def fake_tables(job: JobSpec, n_vehicles: int = 3, value: float = 1.0) -> dict[s
     }
 
 
-def ok_episode(job: JobSpec) -> dict[str, pa.Table]:
+# Every episode stand-in takes the keyword `run_episode` takes: episode_fn(job, wall_budget_s=None).
+
+
+def ok_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
     return fake_tables(job)
 
 
@@ -90,15 +97,83 @@ class UnpicklableError(RuntimeError):
         self.handle = threading.Lock()
 
 
-def flaky_episode(job: JobSpec) -> dict[str, pa.Table]:
+def flaky_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
     """Fails, with an unpicklable exception, for every job of FAILING_SEED."""
     if job.seed == FAILING_SEED:
         raise UnpicklableError(f"simulated SUMO crash in seed {job.seed}")
     return fake_tables(job)
 
 
-def must_not_run(job: JobSpec) -> dict[str, pa.Table]:
+def must_not_run(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
     raise AssertionError(f"job {job.job_id} was run although it is finished")
+
+
+def _state_dir() -> Path:
+    path = Path(os.environ[STATE_ENV])
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def killer_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """The worker dies under every job of FAILING_SEED: SIGKILL, as the OOM killer does."""
+    if job.seed == FAILING_SEED:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fake_tables(job)
+
+
+def segfault_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """A genuine segmentation fault (a NULL read) under every job of FAILING_SEED."""
+    if job.seed == FAILING_SEED:
+        ctypes.string_at(0)
+    return fake_tables(job)
+
+
+def fails_once_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """Each job fails on its first attempt and succeeds on the next (markers under STATE_ENV)."""
+    marker = _state_dir() / f"{job.job_id}.tried"
+    if not marker.exists():
+        marker.write_text("1")
+        raise RuntimeError(f"first attempt of {job.job_id} fails")
+    return fake_tables(job)
+
+
+def dies_once_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """The worker dies (SIGKILL) on the first attempt of each FAILING_SEED job, then the job succeeds."""
+    marker = _state_dir() / f"{job.job_id}.died"
+    if job.seed == FAILING_SEED and not marker.exists():
+        marker.write_text("1")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fake_tables(job)
+
+
+def budget_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """Fails, naming the budget it was given, when one is given: proves --job-timeout reaches the episode."""
+    if wall_budget_s is not None:
+        raise RuntimeError(f"wall-clock budget of {wall_budget_s:g} s exceeded")
+    return fake_tables(job)
+
+
+def freezing_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """Seed 0 finishes at once; every other job freezes half-way through writing its vehicles file.
+
+    The frozen job holds a genuine temporary file of the atomic writer (in the
+    results folder named by OUT_ENV) and leaves `<pid>.holding` under STATE_ENV.
+    """
+    if job.seed == 0:
+        return fake_tables(job)
+    from trustmarl_cli.run import store
+
+    path = store.table_path(Path(os.environ[OUT_ENV]), "vehicles", job)
+
+    def write_half_then_hold(handle) -> None:
+        handle.write(b"PAR1" + b"\0" * 4096)
+        handle.flush()
+        (_state_dir() / f"{os.getpid()}.holding").write_text(job.job_id)
+        while True:
+            time.sleep(1)
+
+    store._publish_atomic(path, write_half_then_hold)
+    raise AssertionError("unreachable")
 
 
 def _hold_forever(signal_file: Path) -> None:

@@ -68,18 +68,61 @@ def test_an_unwritable_output_dir_is_named(workdir):
 
 
 def test_run_reports_failures_and_a_rerun_finishes_the_rest(workdir, monkeypatch):
-    # One worker runs the jobs in this process, so the patched episode is the one used.
-    monkeypatch.setattr(executor, "_default_episode_fn", lambda: fakes.flaky_episode)
-    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "1"])
+    # The testing hook picks the episode function; loky workers inherit the environment.
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:flaky_episode")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"])
     assert result.exit_code == 1
     assert "24 jobs: 12 done, 0 already finished, 12 failed" in result.output
     assert str(store.failures_dir(workdir / "results" / "tiny").relative_to(workdir)) in result.stderr
+    assert "--retry-failed" in result.stderr
 
-    monkeypatch.setattr(executor, "_default_episode_fn", lambda: fakes.ok_episode)
-    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "1"])
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:ok_episode")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"])
     assert result.exit_code == 0, result.output
     assert "24 jobs: 12 done, 12 already finished, 0 failed" in result.output
     assert store.read_failures(workdir / "results" / "tiny") == []
+
+
+def test_retries_resubmit_a_failed_job(workdir, monkeypatch):
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:fails_once_episode")
+    monkeypatch.setenv(fakes.STATE_ENV, str(workdir / "state"))
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2", "--retries", "1"])
+    assert result.exit_code == 0, result.output
+    assert "24 jobs: 24 done, 0 already finished, 0 failed, 24 retries" in result.output
+    assert store.read_failures(workdir / "results" / "tiny") == []
+
+
+def test_retry_failed_reruns_only_the_recorded_failures(workdir, monkeypatch):
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:flaky_episode")
+    assert CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"]).exit_code == 1
+    out_dir = workdir / "results" / "tiny"
+    failed = {record["job_id"] for record in store.read_failures(out_dir)}
+    assert len(failed) == 12
+
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:ok_episode")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2", "--retry-failed"])
+    assert result.exit_code == 0, result.output
+    assert "12 jobs: 12 done, 0 already finished, 0 failed" in result.output
+    assert store.read_failures(out_dir) == []
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--retry-failed"])
+    assert result.exit_code == 0 and "nothing to retry" in result.output
+
+
+def test_job_timeout_reaches_the_episode(workdir, monkeypatch):
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:budget_episode")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2", "--job-timeout", "0.5"])
+    assert result.exit_code == 1
+    assert "24 failed" in result.output
+    assert "wall-clock budget of 0.5 s exceeded" in result.stderr
+
+
+def test_an_unknown_scheduler_is_a_one_line_error(workdir, monkeypatch):
+    monkeypatch.setenv("TRUSTMARL_SCHEDULER", "tcp://127.0.0.1:9")
+    monkeypatch.setattr(executor, "CONNECT_TIMEOUT_S", 1.0)
+    result = CliRunner().invoke(app, ["run", "matrix.yaml"])
+    assert result.exit_code == executor.SchedulerError.exit_code
+    assert "tcp://127.0.0.1:9: cannot connect to the Dask scheduler" in result.stderr
+    assert not list((workdir / "results").rglob("*.parquet"))
 
 
 def test_methods_lists_the_registry(workdir):

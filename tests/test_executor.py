@@ -63,7 +63,7 @@ def test_execute_job_returns_plain_picklable_data(tmp_path):
 
 
 def test_an_episode_off_the_schema_is_a_recorded_failure(tmp_path):
-    def bad_episode(job):
+    def bad_episode(job, wall_budget_s=None):
         tables = fakes.fake_tables(job)
         tables["vehicles"] = tables["vehicles"].append_column("method", tables["vehicles"]["vtype"])
         return tables

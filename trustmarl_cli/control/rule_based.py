@@ -32,7 +32,6 @@ from trustmarl_cli.traffic.human_driver import (
     lane_change_allowed,
     new_follower_accel_after,
 )
-from trustmarl_cli.traffic.neighbors import neighbors_in_lane
 
 CONTROL_ZONE_M = 300.0  # length of the control zone upstream of the acceleration lane [m]
 MAX_COOPERATIVE_DECEL = 3.0  # strongest braking a CAV accepts to open a gap [m/s^2]
@@ -103,7 +102,7 @@ class RuleBasedController:
 
         lateral = state.human.lateral.copy()
         can_merge = lane_change_allowed(road, LEFT) & (road.lane == ACCEL_LANE)
-        target = neighbors_in_lane(road.lane, road.x, road.length, road.lane + 1)
+        target = road.index.neighbors(road.lane + 1)
         safe = mobil.is_safe(new_follower_accel_after(road, params, target)) & (target.leader_gap > idm.MIN_GAP)
         predecessor_clear = ~has_pred | (road.x[p] > road.x) | (road.lane[p] != RIGHT_LANE)
         merge_now = can_merge & safe & predecessor_clear & (target.follower_gap > idm.MIN_GAP)

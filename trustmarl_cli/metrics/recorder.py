@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+YIELD_MARGIN = 0.3  # slowing this much below car following counts as yielding [m/s^2]
+
 
 def _grow(array: np.ndarray, size: int, fill) -> np.ndarray:
     if size <= array.size:
@@ -34,6 +36,8 @@ class VehicleRecorder:
         self.merge_pet_s = np.zeros(0)
         self.merge_follower_style = np.zeros(0, dtype=np.int8)
         self.min_ttc_s = np.zeros(0)
+        self.merge_encounters = np.zeros(0, dtype=np.int64)
+        self.yields = np.zeros(0, dtype=np.int64)
 
     def reserve(self, n_slots: int) -> None:
         self.prev_accel = _grow(self.prev_accel, n_slots, 0.0)
@@ -48,6 +52,8 @@ class VehicleRecorder:
         self.merge_pet_s = _grow(self.merge_pet_s, n_slots, np.nan)
         self.merge_follower_style = _grow(self.merge_follower_style, n_slots, -1)
         self.min_ttc_s = _grow(self.min_ttc_s, n_slots, np.inf)
+        self.merge_encounters = _grow(self.merge_encounters, n_slots, 0)
+        self.yields = _grow(self.yields, n_slots, 0)
 
     def record_accelerations(self, slots: np.ndarray, accel: np.ndarray) -> None:
         """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|)."""
@@ -67,6 +73,17 @@ class VehicleRecorder:
     def record_ttc(self, slots: np.ndarray, ttc_s: np.ndarray) -> None:
         """Keep each vehicle's smallest time to collision [s] (inf: never closing in)."""
         np.minimum.at(self.min_ttc_s, slots, ttc_s)
+
+    def record_encounters(self, slots: np.ndarray, encounter: np.ndarray, car_following_accel: np.ndarray) -> None:
+        """Count merge encounters, and those in which the driver measurably slowed for the merger.
+
+        A yield is observed when SUMO's last acceleration lies YIELD_MARGIN below
+        what IDM would do towards the real leader: the driver slowed for the
+        merger, not for the car ahead. This measures behaviour, whatever caused it.
+        """
+        who = slots[encounter]
+        self.merge_encounters[who] += 1
+        self.yields[who] += self.prev_accel[who] < car_following_accel[encounter] - YIELD_MARGIN
 
     def record_accel_lane_entry(self, slot: int, time_s: float) -> None:
         if np.isnan(self.accel_lane_entry_s[slot]):

@@ -62,6 +62,8 @@ VEHICLES_SCHEMA = pa.schema(
         ("travel_time_s", pa.float64()),  # NaN when unfinished
         ("mean_abs_jerk_mps3", pa.float64()),
         ("n_lane_changes", pa.int64()),
+        ("n_merge_encounters", pa.int64()),  # decision steps with a merger beside or just ahead
+        ("n_yields", pa.int64()),  # of those, steps where the driver slowed below car following
         ("merge_position_m", pa.float64()),  # along the acceleration lane; NaN for mainline vehicles
         ("merge_time_s", pa.float64()),
         ("merge_wait_s", pa.float64()),  # time on the acceleration lane before merging

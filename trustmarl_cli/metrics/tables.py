@@ -78,6 +78,8 @@ def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
         "travel_time_s": travel,
         "mean_abs_jerk_mps3": recorder.mean_abs_jerk(n)[rows],
         "n_lane_changes": recorder.lane_changes[rows],
+        "n_merge_encounters": recorder.merge_encounters[rows],
+        "n_yields": recorder.yields[rows],
         "merge_position_m": recorder.merge_position_m[rows],
         "merge_time_s": recorder.merge_time_s[rows],
         "merge_wait_s": recorder.merge_time_s[rows] - recorder.accel_lane_entry_s[rows],

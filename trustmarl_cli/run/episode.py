@@ -25,7 +25,7 @@ from trustmarl_cli.metrics.tables import EpisodeOutputs, Roster, build_tables
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.sim import outputs
 from trustmarl_cli.sim.network import LaneGeometry, build_network, read_lane_geometry, sumo_version
-from trustmarl_cli.sim.scenario import plan_detectors, write_demand, write_detectors
+from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M, plan_detectors, write_demand, write_detectors
 from trustmarl_cli.sim.session import SumoSession
 from trustmarl_cli.spec import JobSpec, ScenarioSpec
 from trustmarl_cli.traffic.demand import DemandPlan, plan_demand
@@ -69,7 +69,8 @@ class EpisodeClock:
     end_of_collection_s: float
     hard_end_s: float
     decision_every: int
-    budget_s: float | None
+    budget_s: float | None  # simulated-time budget [s]
+    wall_deadline: float | None  # time.monotonic() after which the episode is abandoned
 
 
 def sumo_arguments(job: JobSpec, net: Path, workdir: Path, end_s: float) -> list[str]:
@@ -203,14 +204,15 @@ def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Vehi
     speed = session.speeds(ids)
     recorder.record_lanes(slots, corridor)
     geometry = scenario.geometry
-    road = RoadState(
-        lane=corridor.astype(np.int64), x=x, speed=speed, length=np.full(len(ids), 5.0),
+    road = RoadState.build(
+        corridor, x, speed, np.full(len(ids), VEHICLE_LENGTH_M),
         merge_start_x=geometry.merge_position_m,
         accel_lane_end_x=geometry.merge_position_m + geometry.accel_lane_length_m,
     )
     params = fleet.driver_params(slots)
     human = human_decisions(road, params)
     recorder.record_ttc(slots, merge_zone_ttc(road, human, geometry.merge_exit_length_m))
+    recorder.record_encounters(slots, human.merge_encounter, human.car_following_accel)
     is_cav = fleet.plan.is_cav[slots]
     state = TrafficState(
         time_s=time_s, road=road, params=params, human=human, is_cav=is_cav,
@@ -261,7 +263,9 @@ def simulate(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Veh
         if time_s >= clock.hard_end_s:
             break
         if clock.budget_s is not None and time_s > clock.budget_s:
-            raise SimulationError(f"simulated time budget of {clock.budget_s:g} s exceeded")
+            raise SimulationError(f"simulated time budget of {clock.budget_s:g} s exceeded at t={time_s:g} s")
+        if clock.wall_deadline is not None and step % 1000 == 0 and time.monotonic() > clock.wall_deadline:
+            raise SimulationError(f"wall-clock budget exceeded at simulated t={time_s:g} s")
     return time_s
 
 
@@ -270,8 +274,12 @@ def _collection_done(fleet: Fleet, clock: EpisodeClock) -> bool:
     return not np.any((departs >= clock.warmup_s) & (departs < clock.end_of_collection_s))
 
 
-def run_episode(job: JobSpec) -> dict[str, pa.Table]:
-    """Run one job in SUMO and return its episodes, vehicles and flows tables."""
+def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
+    """Run one job in SUMO and return its episodes, vehicles and flows tables.
+
+    wall_budget_s bounds the episode's wall-clock time: past it the episode
+    raises SimulationError, so one runaway job cannot hold a worker forever.
+    """
     started = time.perf_counter()
     scenario = job.scenario
     net = build_network(scenario.geometry)
@@ -280,6 +288,7 @@ def run_episode(job: JobSpec) -> dict[str, pa.Table]:
     clock = EpisodeClock(
         scenario.step_length_s, scenario.warmup_s, scenario.end_of_collection_s, hard_end,
         scenario.decision_every_steps, scenario.sim_time_budget_s,
+        None if wall_budget_s is None else time.monotonic() + wall_budget_s,
     )
     controller = build_controller(job.method)
     controller.reset(job.seed, scenario)

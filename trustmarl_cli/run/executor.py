@@ -3,27 +3,57 @@
 `execute_job` is the whole life of one job inside a worker: run the episode,
 publish its tables, record or clear its failure. It never raises for a job's
 own error, and it returns only strings and numbers, because libsumo exceptions
-cannot be pickled back to the parent. `run_jobs` skips finished jobs and hands
-the rest to a backend; progress goes out through a callback so that this module
-stays free of rich and typer.
+cannot be pickled back to the parent.
+
+`run_jobs` skips finished jobs and hands the rest to a pool, local (loky) or
+distributed (Dask futures). Either pool reports one result per submitted job,
+so a worker that dies (segfault, SIGKILL, out of memory) fails only the job it
+was running; `retries` resubmits failed jobs, and an interruption (Ctrl-C)
+stops the workers and removes the temporary files of the jobs they were
+writing. Progress goes out through a callback, so this module stays free of
+rich and typer. The choices are argued in docs/decisions/scaleout.md.
 """
 
 from __future__ import annotations
 
+import importlib
+import re
+import signal
+import threading
 import time
 import traceback as traceback_module
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import pyarrow as pa
 
+from trustmarl_cli.errors import TrustmarlError
 from trustmarl_cli.run import store
 from trustmarl_cli.spec.models import JobSpec
 
-EpisodeFn = Callable[[JobSpec], dict[str, pa.Table]]
-Backend = Literal["loky"]
+if TYPE_CHECKING:
+    from distributed import Client
+
+# An episode function is called as episode_fn(job, wall_budget_s=...) and returns the three tables.
+EpisodeFn = Callable[..., dict[str, pa.Table]]
+Backend = Literal["loky", "dask"]
+
+EPISODE_FN_ENV = "TRUSTMARL_EPISODE_FN"  # testing hook: "module:function" replaces run_episode
+WORKER_DIED = "WorkerDied"  # error type of a job whose worker process died under it
+JOB_TIMEOUT = "JobTimeout"  # error type of a job its worker was killed for (past the hard deadline)
+POLL_S = 0.5  # how often the local pool looks at its deadlines [s]
+CONNECT_TIMEOUT_S = 20.0  # how long to try reaching a Dask scheduler [s]
+WORKER_WAIT_S = 60.0  # how long to wait for the first Dask worker to join [s]
+
+
+class SchedulerError(TrustmarlError):
+    """The Dask scheduler cannot be reached or its workers cannot run SUMO safely."""
+
+    exit_code = 7
 
 
 @dataclass(frozen=True)
@@ -36,17 +66,22 @@ class JobOutcome:
     traceback: str | None
     wall_time_s: float
     skipped: bool
+    attempts: int = 1
 
 
 @dataclass(frozen=True)
 class RunSummary:
-    """Counts of one run; `failures` holds the outcome of every failed job."""
+    """Counts of one run; `failures` holds the final outcome of every failed job."""
 
     total: int
     done: int
     skipped: int
     failed: int
     failures: tuple[JobOutcome, ...]
+    retried: int = 0  # resubmissions after a failure, over all jobs
+
+
+# ---------------------------------------------------------------- one job, inside a worker
 
 
 def _default_episode_fn() -> EpisodeFn:
@@ -54,6 +89,20 @@ def _default_episode_fn() -> EpisodeFn:
     from trustmarl_cli.run.episode import run_episode
 
     return run_episode
+
+
+def resolve_episode_fn(reference: str | None) -> EpisodeFn | None:
+    """Import "module:function" (the TRUSTMARL_EPISODE_FN testing hook); None when unset."""
+    if not reference:
+        return None
+    module_name, _, function_name = reference.partition(":")
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise TrustmarlError(f"{EPISODE_FN_ENV}={reference}: cannot import it ({exc})") from None
+    if not callable(function):
+        raise TrustmarlError(f"{EPISODE_FN_ENV}={reference}: not a function")
+    return function
 
 
 def _describe(exc: BaseException) -> tuple[str, str]:
@@ -66,8 +115,24 @@ def _describe(exc: BaseException) -> tuple[str, str]:
     return error_type, message
 
 
-def execute_job(job: JobSpec, out_dir: Path, episode_fn: EpisodeFn | None = None) -> JobOutcome:
-    """Run one job to completion or to a recorded failure; never raises for the job's own errors."""
+def _failed(job: JobSpec, out_dir: Path, error_type: str, message: str, trace: str, wall_s: float) -> JobOutcome:
+    """Record a failure (best effort) and return its outcome."""
+    error = f"{error_type}: {message}"
+    try:
+        store.write_failure(out_dir, job, error_type, message, trace)
+    except Exception as record_exc:  # noqa: BLE001 - e.g. a full disk; still report the job
+        error += f" (failure record not written: {_describe(record_exc)[1]})"
+    return JobOutcome(job.job_id, ok=False, error=error, traceback=trace, wall_time_s=wall_s, skipped=False)
+
+
+def execute_job(
+    job: JobSpec, out_dir: Path, episode_fn: EpisodeFn | None = None, *, wall_budget_s: float | None = None
+) -> JobOutcome:
+    """Run one job to completion or to a recorded failure; never raises for the job's own errors.
+
+    `wall_budget_s` goes to the episode, which abandons itself (a recorded
+    failure) once it has run that long.
+    """
     out_dir = Path(out_dir)
     started = time.perf_counter()
     if store.is_complete(out_dir, job):
@@ -75,46 +140,260 @@ def execute_job(job: JobSpec, out_dir: Path, episode_fn: EpisodeFn | None = None
     try:
         store.write_job_spec(out_dir, job)
         run_episode = episode_fn if episode_fn is not None else _default_episode_fn()
-        tables = run_episode(job)
+        tables = run_episode(job, wall_budget_s=wall_budget_s)
         store.write_job_tables(out_dir, job, tables)
         store.clear_failure(out_dir, job.job_id)
     except Exception as exc:  # noqa: BLE001 - every job error becomes a failure record
         error_type, message = _describe(exc)
-        trace = traceback_module.format_exc()
-        error = f"{error_type}: {message}"
-        try:
-            store.write_failure(out_dir, job, error_type, message, trace)
-        except Exception as record_exc:  # noqa: BLE001 - e.g. a full disk; still report the job
-            error += f" (failure record not written: {_describe(record_exc)[1]})"
-        return JobOutcome(
-            job.job_id, ok=False, error=error, traceback=trace,
-            wall_time_s=time.perf_counter() - started, skipped=False,
-        )
+        return _failed(job, out_dir, error_type, message, traceback_module.format_exc(),
+                       time.perf_counter() - started)
     return JobOutcome(
         job.job_id, ok=True, error=None, traceback=None,
         wall_time_s=time.perf_counter() - started, skipped=False,
     )
 
 
-def _run_loky(
-    jobs: Sequence[JobSpec], out_dir: Path, n_workers: int, episode_fn: EpisodeFn | None
-) -> Iterator[JobOutcome]:
-    """One process per worker (libsumo allows one simulation per process), results as they finish."""
-    from joblib import Parallel, delayed
-
-    parallel = Parallel(n_jobs=n_workers, backend="loky", return_as="generator_unordered")
-    yield from parallel(delayed(execute_job)(job, out_dir, episode_fn) for job in jobs)
+_ONE_SIMULATION = threading.Lock()
 
 
-def _outcomes(
-    backend: Backend, jobs: Sequence[JobSpec], out_dir: Path, n_workers: int, episode_fn: EpisodeFn | None
-) -> Iterator[JobOutcome]:
-    """The backend switch: each backend maps `execute_job` over the jobs and yields outcomes unordered."""
-    match backend:
-        case "loky":
-            return _run_loky(jobs, out_dir, n_workers, episode_fn)
-        case _:
-            raise ValueError(f"unknown backend {backend!r}; known: loky")
+def execute_job_exclusive(
+    job: JobSpec, out_dir: Path, episode_fn: EpisodeFn | None = None, *, wall_budget_s: float | None = None
+) -> JobOutcome:
+    """`execute_job` under a per-process lock: the Dask task, safe even on a multi-threaded worker.
+
+    libsumo holds one simulation per process; a second start silently replaces
+    the first. The connect check refuses workers with more than one thread, and
+    this lock covers any that join later.
+    """
+    with _ONE_SIMULATION:
+        return execute_job(job, out_dir, episode_fn, wall_budget_s=wall_budget_s)
+
+
+def _worker_died(job: JobSpec, out_dir: Path, detail: str, wall_s: float) -> JobOutcome:
+    """The parent's record of a job whose worker died: the worker could not write one itself."""
+    store.remove_partial_files(out_dir, job)
+    message = f"the worker process running this job died ({detail})"
+    return _failed(job, out_dir, WORKER_DIED, message, f"{WORKER_DIED}: {message}\n", wall_s)
+
+
+# ---------------------------------------------------------------- pools
+
+
+class _Pool(Protocol):
+    def submit(self, job: JobSpec) -> None: ...
+
+    def next_outcome(self) -> tuple[JobSpec, JobOutcome]: ...
+
+    def close(self, *, interrupted: bool) -> None: ...
+
+
+_EXIT_CODES = re.compile(r"exit codes of the workers are \{([^}]*)\}")
+
+
+class _LokyPool:
+    """One single-process loky executor per slot, so a broken executor names exactly one job.
+
+    A loky (or concurrent.futures) pool whose worker dies marks every pending
+    future broken; with one process per executor the only pending future is
+    the job that killed it. A broken slot is replaced by a fresh executor and
+    the run goes on. Workers are reused from job to job.
+    """
+
+    def __init__(self, n_workers: int, out_dir: Path, episode_fn: EpisodeFn | None,
+                 wall_budget_s: float | None) -> None:
+        self._out_dir, self._episode_fn, self._wall_budget_s = out_dir, episode_fn, wall_budget_s
+        self._executors: list[object | None] = [None] * n_workers
+        self._running: dict[Future, tuple[int, JobSpec, float]] = {}
+        self._queue: deque[JobSpec] = deque()
+        # A job stuck where the episode cannot check its own budget (inside a C call) is killed here.
+        self._hard_limit_s = None if wall_budget_s is None else wall_budget_s + max(30.0, 0.1 * wall_budget_s)
+
+    def _executor(self, slot: int):
+        if self._executors[slot] is None:
+            from joblib.externals.loky import ProcessPoolExecutor
+
+            self._executors[slot] = ProcessPoolExecutor(max_workers=1)
+        return self._executors[slot]
+
+    def _discard(self, slot: int) -> None:
+        executor, self._executors[slot] = self._executors[slot], None
+        if executor is not None:
+            executor.shutdown(wait=True, kill_workers=True)
+
+    def _fill(self) -> None:
+        busy = {slot for slot, _, _ in self._running.values()}
+        for slot in range(len(self._executors)):
+            if not self._queue:
+                return
+            if slot in busy:
+                continue
+            job = self._queue.popleft()
+            future = self._executor(slot).submit(
+                execute_job, job, self._out_dir, self._episode_fn, wall_budget_s=self._wall_budget_s
+            )
+            self._running[future] = (slot, job, time.monotonic())
+
+    def submit(self, job: JobSpec) -> None:
+        self._queue.append(job)
+        self._fill()
+
+    def _overdue(self) -> tuple[Future, int, JobSpec, float] | None:
+        if self._hard_limit_s is None:
+            return None
+        now = time.monotonic()
+        for future, (slot, job, started) in self._running.items():
+            if now - started > self._hard_limit_s:
+                return future, slot, job, now - started
+        return None
+
+    def next_outcome(self) -> tuple[JobSpec, JobOutcome]:
+        while True:
+            done, _ = wait(list(self._running), timeout=POLL_S, return_when=FIRST_COMPLETED)
+            if done:
+                break
+            overdue = self._overdue()
+            if overdue is not None:
+                future, slot, job, elapsed = overdue
+                del self._running[future]
+                self._discard(slot)
+                store.remove_partial_files(self._out_dir, job)
+                message = f"still running {elapsed:.0f} s after its {self._wall_budget_s:g} s budget; worker killed"
+                outcome = _failed(job, self._out_dir, JOB_TIMEOUT, message, f"{JOB_TIMEOUT}: {message}\n", elapsed)
+                self._fill()
+                return job, outcome
+        future = done.pop()
+        slot, job, started = self._running.pop(future)
+        elapsed = time.monotonic() - started
+        try:
+            outcome = future.result()
+        except Exception as exc:  # noqa: BLE001 - a dead worker or a result that did not come back
+            from joblib.externals.loky.process_executor import BrokenProcessPool
+
+            if isinstance(exc, BrokenProcessPool):
+                self._discard(slot)
+                codes = _EXIT_CODES.search(str(exc))
+                detail = f"exit code {codes.group(1)}" if codes else _describe(exc)[0]
+                outcome = _worker_died(job, self._out_dir, detail, elapsed)
+            else:
+                error_type, message = _describe(exc)
+                trace = "".join(traceback_module.format_exception(exc))
+                outcome = _failed(job, self._out_dir, error_type, message, trace, elapsed)
+        self._fill()
+        return job, outcome
+
+    def close(self, *, interrupted: bool) -> None:
+        self._queue.clear()
+        for slot in range(len(self._executors)):
+            if self._executors[slot] is not None:
+                self._executors[slot].shutdown(wait=True, kill_workers=interrupted)
+                self._executors[slot] = None
+        if interrupted:  # the killed workers may have been half-way through a file
+            for _, job, _ in self._running.values():
+                store.remove_partial_files(self._out_dir, job)
+        self._running.clear()
+
+
+class _DaskPool:
+    """Dask futures with `as_completed`: a dead worker errs only the tasks Dask gives up on.
+
+    The scheduler reschedules the tasks of a dead worker; a task that was on
+    `distributed.scheduler.allowed-failures` + 1 dying workers (default 3 + 1)
+    ends in KilledWorker, which fails that job alone.
+    """
+
+    def __init__(self, scheduler: str | Client, out_dir: Path, episode_fn: EpisodeFn | None,
+                 wall_budget_s: float | None) -> None:
+        from distributed import Client
+
+        self._out_dir, self._episode_fn, self._wall_budget_s = out_dir, episode_fn, wall_budget_s
+        if isinstance(scheduler, str):
+            try:
+                self._client = Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerError(f"{scheduler}: cannot connect to the Dask scheduler ({exc})") from None
+            self._owns_client = True
+        else:
+            self._client, self._owns_client = scheduler, False
+        try:
+            self._check_workers(str(scheduler if isinstance(scheduler, str) else scheduler.scheduler.address))
+        except BaseException:
+            self.close(interrupted=False)
+            raise
+        from distributed import as_completed
+
+        self._completed = as_completed(loop=self._client.loop)  # the client need not be the default one
+        self._jobs: dict[object, tuple[JobSpec, float]] = {}
+        self._queue: deque[JobSpec] = deque()
+        self._attempt = 0
+
+    def _check_workers(self, address: str) -> None:
+        try:
+            self._client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except TimeoutError:
+            raise SchedulerError(f"{address}: no Dask worker joined within {WORKER_WAIT_S:g} s") from None
+        threaded = {worker: n for worker, n in self._client.nthreads().items() if n > 1}
+        if threaded:
+            worker, n = next(iter(threaded.items()))
+            raise SchedulerError(
+                f"{address}: worker {worker} has {n} threads; libsumo runs one simulation per process, "
+                "so start workers with `dask worker ADDRESS --nthreads 1 --nworkers N`"
+            )
+
+    def submit(self, job: JobSpec) -> None:
+        self._queue.append(job)
+        self._fill()
+
+    def _fill(self) -> None:
+        """Keep at most one task per worker thread in flight.
+
+        A task queued on a worker counts towards Dask's allowed-failures when
+        that worker dies, so jobs waiting behind a crashing one would share its
+        fate; held back here they wait on the client instead. The thread count
+        is read each time, so workers that join later are used.
+        """
+        if not self._queue:
+            return
+        capacity = max(1, sum(self._client.nthreads().values()))
+        while self._queue and len(self._jobs) < capacity:
+            job = self._queue.popleft()
+            self._attempt += 1
+            future = self._client.submit(
+                execute_job_exclusive, job, self._out_dir, self._episode_fn, wall_budget_s=self._wall_budget_s,
+                key=f"trustmarl-{job.job_id}-{self._attempt}", pure=False, retries=0,
+            )
+            self._jobs[future] = (job, time.monotonic())
+            self._completed.add(future)
+
+    def next_outcome(self) -> tuple[JobSpec, JobOutcome]:
+        from distributed import KilledWorker
+
+        future = next(self._completed)
+        job, started = self._jobs.pop(future)
+        elapsed = time.monotonic() - started
+        try:
+            outcome = future.result()
+        except KilledWorker as exc:
+            outcome = _worker_died(job, self._out_dir, f"Dask KilledWorker: {_describe(exc)[1]}", elapsed)
+        except Exception as exc:  # noqa: BLE001 - e.g. a cancelled task or one that did not deserialize
+            error_type, message = _describe(exc)
+            outcome = _failed(job, self._out_dir, error_type, message,
+                              "".join(traceback_module.format_exception(exc)), elapsed)
+        future.release()
+        self._fill()
+        return job, outcome
+
+    def close(self, *, interrupted: bool) -> None:
+        # Dask cannot stop a task that is already running: it finishes on its worker and
+        # publishes whole files (a rerun then skips it). Queued tasks are cancelled.
+        if getattr(self, "_queue", None):
+            self._queue.clear()
+        if interrupted and getattr(self, "_jobs", None):
+            self._client.cancel(list(self._jobs))
+        if self._owns_client:
+            self._client.close()
+
+
+# ---------------------------------------------------------------- the run
 
 
 def _unique(jobs: Iterable[JobSpec]) -> list[JobSpec]:
@@ -125,6 +404,27 @@ def _unique(jobs: Iterable[JobSpec]) -> list[JobSpec]:
     return list(seen.values())
 
 
+def _open_pool(backend: Backend, scheduler: str | Client | None, n_workers: int, out_dir: Path,
+               episode_fn: EpisodeFn | None, wall_budget_s: float | None) -> _Pool:
+    match backend:
+        case "loky":
+            return _LokyPool(n_workers, out_dir, episode_fn, wall_budget_s)
+        case "dask":
+            if scheduler is None:
+                raise ValueError("the dask backend needs a scheduler address or a Client")
+            return _DaskPool(scheduler, out_dir, episode_fn, wall_budget_s)
+        case _:
+            raise ValueError(f"unknown backend {backend!r}; known: loky, dask")
+
+
+def _ignore_sigint() -> Callable[[], None]:
+    """Keep a second Ctrl-C from interrupting the clean-up; return the restorer."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return lambda: signal.signal(signal.SIGINT, previous)
+
+
 def run_jobs(
     jobs: Iterable[JobSpec],
     out_dir: Path,
@@ -133,14 +433,24 @@ def run_jobs(
     episode_fn: EpisodeFn | None = None,
     *,
     backend: Backend = "loky",
+    scheduler: str | Client | None = None,
+    retries: int = 0,
+    wall_budget_s: float | None = None,
 ) -> RunSummary:
-    """Run every unfinished job; report each outcome (skips included) through `on_outcome`.
+    """Run every unfinished job; report each final outcome (skips included) through `on_outcome`.
 
     `episode_fn` must be picklable by reference (a module-level function) since
-    it travels to the workers. A failing job is recorded and the others go on.
+    it travels to the workers. A failing job is recorded and the others go on;
+    it is resubmitted up to `retries` times. With `backend="dask"`, `scheduler`
+    is the scheduler address (or a connected Client) and `n_workers` is unused:
+    the cluster's workers set the parallelism. On KeyboardInterrupt the workers
+    are stopped, partial files of the interrupted jobs are removed, and the
+    interrupt propagates; finished jobs keep their files.
     """
     if n_workers < 1:
         raise ValueError(f"n_workers must be at least 1, got {n_workers}")
+    if retries < 0:
+        raise ValueError(f"retries must be at least 0, got {retries}")
     out_dir = Path(out_dir)
     store.ensure_writable(out_dir)
     unique = _unique(jobs)
@@ -156,9 +466,33 @@ def run_jobs(
     for job in unique:
         if job.job_id not in pending_ids:
             report(JobOutcome(job.job_id, ok=True, error=None, traceback=None, wall_time_s=0.0, skipped=True))
+    retried = 0
     if pending:
-        for outcome in _outcomes(backend, pending, out_dir, min(n_workers, len(pending)), episode_fn):
-            report(outcome)
+        pool = _open_pool(backend, scheduler, min(n_workers, len(pending)), out_dir, episode_fn, wall_budget_s)
+        attempts = {job.job_id: 1 for job in pending}
+        try:
+            for job in pending:
+                pool.submit(job)
+            remaining = len(pending)
+            while remaining:
+                job, outcome = pool.next_outcome()
+                if not outcome.ok and attempts[job.job_id] <= retries:
+                    attempts[job.job_id] += 1
+                    retried += 1
+                    pool.submit(job)
+                    continue
+                remaining -= 1
+                # A job unfinished at the start that a worker found finished was completed in this run:
+                # by an earlier attempt whose result was lost with its worker (Dask recomputes those).
+                report(replace(outcome, attempts=attempts[job.job_id], skipped=False))
+        except BaseException:
+            restore = _ignore_sigint()
+            try:
+                pool.close(interrupted=True)
+            finally:
+                restore()
+            raise
+        pool.close(interrupted=False)
 
     failures = tuple(outcome for outcome in outcomes if not outcome.ok)
     return RunSummary(
@@ -167,4 +501,16 @@ def run_jobs(
         skipped=sum(outcome.skipped for outcome in outcomes),
         failed=len(failures),
         failures=failures,
+        retried=retried,
     )
+
+
+def failed_jobs(out_dir: Path) -> list[JobSpec]:
+    """The jobs with a failure record in `out_dir`, from their saved specs (for --retry-failed)."""
+    return store.failed_job_specs(out_dir)
+
+
+__all__: Sequence[str] = (
+    "EPISODE_FN_ENV", "JobOutcome", "RunSummary", "SchedulerError", "execute_job", "execute_job_exclusive",
+    "failed_jobs", "resolve_episode_fn", "run_jobs",
+)

@@ -156,6 +156,18 @@ def _remove_stale_temps(directory: Path, path: Path) -> None:
             stale.unlink(missing_ok=True)
 
 
+def remove_partial_files(out_dir: Path, job: JobSpec) -> None:
+    """Remove every temporary file a killed or interrupted attempt of `job` may have left.
+
+    Call it only when no worker is writing the job any more; published files are never touched.
+    """
+    for table in TABLE_SCHEMAS:
+        path = table_path(out_dir, table, job)
+        _remove_stale_temps(path.parent, path)
+    for path in (job_spec_path(out_dir, job.job_id), failure_path(out_dir, job.job_id)):
+        _remove_stale_temps(path.parent, path)
+
+
 def _write_json(path: Path, payload: Mapping[str, object], *, exclusive: bool = False) -> None:
     data = (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode()
     _publish_atomic(path, lambda handle: handle.write(data), exclusive=exclusive)
@@ -248,6 +260,29 @@ def write_failure(
 
 def clear_failure(out_dir: Path, job_id: str) -> None:
     failure_path(out_dir, job_id).unlink(missing_ok=True)
+
+
+def failed_job_specs(out_dir: Path) -> list[JobSpec]:
+    """The spec of every job with a failure record, read from `_jobs/<id>.json` (oldest failure first).
+
+    The record's own copy of the spec is the fallback when `_jobs/` lacks it.
+    Raises OutputError naming the file when a record or spec cannot be read.
+    """
+    specs: list[tuple[str, JobSpec]] = []
+    directory = failures_dir(out_dir)
+    if not directory.is_dir():
+        return []
+    for path in sorted(directory.glob("*.json")):
+        try:
+            record = json.loads(path.read_text())
+            spec_path = job_spec_path(out_dir, str(record["job_id"]))
+            if spec_path.is_file():
+                specs.append((str(record.get("time", "")), read_job_spec(spec_path)))
+            else:
+                specs.append((str(record.get("time", "")), JobSpec.model_validate(record["job"])))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise OutputError(f"{path}: unreadable failure record ({type(exc).__name__})") from None
+    return [spec for _, spec in sorted(specs, key=lambda item: item[0])]
 
 
 def read_failures(out_dir: Path) -> list[dict[str, object]]:

@@ -29,11 +29,13 @@ class SumoSession:
 
         self._sumo = libsumo
         self._args = [str(sumo_binary("sumo")), *sumo_args]
-        vehicle = libsumo.vehicle
-        self._get_accel = vehicle.getAcceleration
-        self._get_lane = vehicle.getLaneID
-        self._get_pos = vehicle.getLanePosition
-        self._get_speed = vehicle.getSpeed
+        # The C functions themselves: libsumo's Python wrappers add a frame per call.
+        native = libsumo._libsumo
+        self._get_accel = native.vehicle_getAcceleration
+        self._get_lane = native.vehicle_getLaneID
+        self._get_pos = native.vehicle_getLanePosition
+        self._get_speed = native.vehicle_getSpeed
+        self._step = native.simulation_step
         self._open = False
 
     def __enter__(self) -> SumoSession:
@@ -51,7 +53,7 @@ class SumoSession:
 
     # --- time -----------------------------------------------------------------
     def step(self) -> None:
-        self._sumo.simulationStep()
+        self._step(0.0)
 
     def time(self) -> float:
         return self._sumo.simulation.getTime()

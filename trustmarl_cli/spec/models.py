@@ -121,7 +121,7 @@ class ScenarioSpec(_Frozen):
     )
     step_length_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step length [s]")
     decision_interval_s: float = Field(
-        0.5, gt=0.0, le=5.0, description="interval of MOBIL and controller decisions [s]"
+        1.0, gt=0.0, le=5.0, description="interval of MOBIL, yielding and controller decisions [s]"
     )
     detector_period_s: float = Field(60.0, gt=0.0, le=3_600, description="flow aggregation interval [s]")
     ttc_conflict_s: float = Field(1.5, gt=0.0, le=10.0, description="TTC below this is a conflict [s]")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trustmarl_cli.traffic import idm, mobil
-from trustmarl_cli.traffic.neighbors import NO_VEHICLE, LaneNeighbors, neighbors_in_lane
+from trustmarl_cli.traffic.neighbors import NO_VEHICLE, LaneIndex, LaneNeighbors
 
 ACCEL_LANE = 0  # corridor lane of the ramp and acceleration lane
 RIGHT_LANE = 1
@@ -27,6 +27,7 @@ MERGER_APPROACH_M = 50.0  # ramp vehicles this close to the acceleration lane co
 YIELD_MAX_DECEL = 2.0  # yielding drivers brake at most this hard to open a gap [m/s^2]
 GAP_CLOSING_HEADWAY = 0.6  # time headway an aggressive driver adopts to deny a merger the gap [s]
 GAP_CLOSING_HORIZON_M = 40.0  # aggressive drivers close gaps to mergers at most this far ahead [m]
+ENCOUNTER_BEHIND_M = 10.0  # a merger this far behind a right-lane driver still competes for its gap [m]
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,15 @@ class RoadState:
     length: np.ndarray  # [m]
     merge_start_x: float  # start of the acceleration lane [m]
     accel_lane_end_x: float  # end of the acceleration lane [m]
+    index: LaneIndex  # the vehicles sorted by lane and position, for neighbour queries
+
+    @staticmethod
+    def build(lane, x, speed, length, merge_start_x: float, accel_lane_end_x: float) -> RoadState:
+        lane = np.asarray(lane, dtype=np.int64)
+        x = np.asarray(x, dtype=float)
+        length = np.asarray(length, dtype=float)
+        return RoadState(lane, x, np.asarray(speed, dtype=float), length, merge_start_x, accel_lane_end_x,
+                         LaneIndex.build(lane, x, length))
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,7 @@ class HumanDecisions:
     lateral: np.ndarray  # KEEP, LEFT or RIGHT
     accel_override: np.ndarray  # [m/s^2]; NaN leaves SUMO's IDM in charge
     car_following_accel: np.ndarray  # IDM towards the real leader or the lane-end obstacle [m/s^2]
+    merge_encounter: np.ndarray  # bool: right-lane driver with a merger beside or ahead of it
     own: LaneNeighbors  # neighbours in the own lane, reused by controllers and metrics
 
 
@@ -94,17 +105,22 @@ def mergers(road: RoadState) -> np.ndarray:
     return (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x - MERGER_APPROACH_M)
 
 
-def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray):
+def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, own: LaneNeighbors):
     """Accelerations of right-lane drivers that yield to, or close the gap on, a merger.
 
-    Returns (accel, yields, closes): accel is NaN where the driver does neither.
+    Returns (accel, yields, closes, encounter): accel is NaN where the driver
+    does neither; encounter marks every right-lane driver with a merger within
+    ENCOUNTER_BEHIND_M behind to YIELD_HORIZON_M ahead, whatever its style.
     A yielding driver treats the merger as a virtual leader (IDM, braking at
     most YIELD_MAX_DECEL); an aggressive one shortens its headway to its real
     leader so the merger finds no gap.
     """
     n = road.x.size
-    beside = neighbors_in_lane(road.lane, road.x, road.length, np.full(n, ACCEL_LANE))
     is_merger = mergers(road)
+    if not is_merger.any():
+        nothing = np.zeros(n, dtype=bool)
+        return np.full(n, np.nan), nothing, nothing, nothing
+    beside = road.index.neighbors(ACCEL_LANE)
     ahead = np.where((beside.leader >= 0) & is_merger[np.maximum(beside.leader, 0)], beside.leader, NO_VEHICLE)
     behind = np.where((beside.follower >= 0) & is_merger[np.maximum(beside.follower, 0)], beside.follower, NO_VEHICLE)
     near_merge = (road.lane == RIGHT_LANE) & (road.x >= road.merge_start_x - YIELD_HORIZON_M) & (
@@ -116,6 +132,9 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray):
     with np.errstate(invalid="ignore"):
         yields_behind = near_merge & (behind >= 0) & (-offset_behind <= reach)
         yields_ahead = near_merge & (ahead >= 0) & (offset_ahead >= -reach) & (offset_ahead <= YIELD_HORIZON_M)
+    encounter = near_merge & (
+        ((behind >= 0) & (-offset_behind <= ENCOUNTER_BEHIND_M)) | ((ahead >= 0) & (offset_ahead <= YIELD_HORIZON_M))
+    )
     target = np.where(yields_behind, behind, np.where(yields_ahead, ahead, NO_VEHICLE))
     yields = target >= 0
     safe_target = np.maximum(target, 0)
@@ -127,12 +146,11 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray):
     accel = np.full(n, np.nan)
     accel[yields] = yield_accel[yields]
     if closes.any():
-        own = neighbors_in_lane(road.lane, road.x, road.length, road.lane)
         who = np.flatnonzero(closes)
         tight = _idm(params, who, road.speed[who], own.leader_gap[who], _leader_speed(road, own.leader)[who],
                      time_headway=GAP_CLOSING_HEADWAY)
         accel[who] = np.minimum(params.max_accel[who], tight)
-    return accel, yields, closes
+    return accel, yields, closes, encounter
 
 
 def lane_change_allowed(road: RoadState, direction: int) -> np.ndarray:
@@ -162,7 +180,7 @@ def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_
         candidates = lane_change_allowed(road, direction)
         if not candidates.any():
             continue
-        target = neighbors_in_lane(road.lane, road.x, road.length, road.lane + direction)
+        target = road.index.neighbors(road.lane + direction)
         ego_after = _idm(params, everyone, road.speed, target.leader_gap, _leader_speed(road, target.leader))
 
         new_f = target.follower
@@ -178,23 +196,34 @@ def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_
         old_after = np.where(
             has_old, _idm(params, of, road.speed[of], old_gap_after, _leader_speed(road, own.leader)), 0.0
         )
-        wants = mobil.wants_change(
-            ego_accel_now=cf_accel, ego_accel_after=ego_after,
-            new_follower_now=new_now, new_follower_after=new_after,
-            old_follower_now=old_now, old_follower_after=old_after,
-            politeness=params.politeness,
-        )
+        gain = mobil.incentive(ego_after - cf_accel, new_after - new_now, old_after - old_now,
+                               politeness=params.politeness)
         room = (target.leader_gap > 0) & (target.follower_gap > 0)
-        lateral[candidates & wants & room] = direction
+        wants = candidates & room & (gain > mobil.CHANGE_THRESHOLD) & mobil.is_safe(new_after)
+        lateral[_one_per_platoon(wants, gain, own)] = direction
     return lateral
+
+
+def _one_per_platoon(wants: np.ndarray, gain: np.ndarray, own: LaneNeighbors) -> np.ndarray:
+    """Of two consecutive vehicles that both want the same change, only the one with more to gain goes.
+
+    MOBIL evaluates everyone on the same snapshot; without this a slow leader
+    that moves aside out of politeness and the follower that wanted to pass
+    it would both change, and meet again in the other lane.
+    """
+    score = np.where(wants, gain, -np.inf)
+    leader_score = np.where(own.leader >= 0, score[np.maximum(own.leader, 0)], -np.inf)
+    follower_score = np.where(own.follower >= 0, score[np.maximum(own.follower, 0)], -np.inf)
+    return wants & (score > leader_score) & (score >= follower_score)
 
 
 def human_decisions(road: RoadState, params: DriverParams) -> HumanDecisions:
     """What every vehicle would do if a human with these parameters drove it."""
-    own = neighbors_in_lane(road.lane, road.x, road.length, road.lane)
+    own = road.index.neighbors(road.lane)
     cf_accel = car_following(road, params, own)
-    accel, yields, _ = yielding_accel(road, params, cf_accel)
+    accel, yields, _, encounter = yielding_accel(road, params, cf_accel, own)
     # A yielding driver also weighs its virtual leader when it considers moving left (courtesy change).
     current_lane_accel = np.where(yields, np.fmin(accel, cf_accel), cf_accel)
     lateral = mobil_lateral(road, params, own, current_lane_accel)
-    return HumanDecisions(lateral=lateral, accel_override=accel, car_following_accel=cf_accel, own=own)
+    return HumanDecisions(lateral=lateral, accel_override=accel, car_following_accel=cf_accel,
+                          merge_encounter=encounter, own=own)

@@ -1,7 +1,8 @@
 """Leaders and followers of every vehicle, in its own lane and in the lanes beside it.
 
-One sort and a few `searchsorted` calls per decision step, no per-vehicle loop.
-Positions are corridor x of the front bumper [m]; gaps are bumper to bumper [m].
+One sort per decision step (`LaneIndex`) and one `searchsorted` per query, no
+per-vehicle loop. Positions are corridor x of the front bumper [m]; gaps are
+bumper to bumper [m].
 """
 
 from __future__ import annotations
@@ -24,47 +25,55 @@ class LaneNeighbors:
     follower_gap: np.ndarray  # [m], +inf when no follower
 
 
-def _sorted_keys(lane: np.ndarray, x: np.ndarray):
-    keys = lane.astype(float) * _LANE_STRIDE + x
-    order = np.argsort(keys, kind="stable")
-    return keys[order], order
+@dataclass(frozen=True)
+class LaneIndex:
+    """Vehicles sorted by (lane, x): built once, queried for any target lane."""
+
+    lane: np.ndarray
+    x: np.ndarray
+    length: np.ndarray
+    sorted_keys: np.ndarray
+    sorted_lane: np.ndarray
+    order: np.ndarray  # vehicle index at each sorted rank
+    rank: np.ndarray  # sorted rank of each vehicle
+
+    @staticmethod
+    def build(lane, x, length) -> LaneIndex:
+        lane = np.asarray(lane)
+        x = np.asarray(x, dtype=float)
+        keys = lane * _LANE_STRIDE + x
+        order = np.argsort(keys, kind="stable")
+        rank = np.empty(order.size, dtype=np.int64)
+        rank[order] = np.arange(order.size)
+        return LaneIndex(lane, x, np.asarray(length, dtype=float), keys[order], lane[order], order, rank)
+
+    def neighbors(self, target_lane) -> LaneNeighbors:
+        """Who leads and who follows each vehicle if it were in `target_lane` (scalar or one per vehicle).
+
+        In its own lane a vehicle finds itself, and is stepped over.
+        """
+        n = self.x.size
+        target_lane = np.broadcast_to(target_lane, (n,))
+        own = target_lane == self.lane
+        query = target_lane * _LANE_STRIDE + self.x
+        above = np.where(own, self.rank + 1, np.searchsorted(self.sorted_keys, query, side="right"))
+        below = np.where(own, self.rank - 1, above - 1)
+        leader = self._pick(above, target_lane)
+        follower = self._pick(below, target_lane)
+        leader_gap = np.where(leader >= 0, self.x[leader] - self.length[leader] - self.x, np.inf)
+        follower_gap = np.where(follower >= 0, self.x - self.length - self.x[follower], np.inf)
+        return LaneNeighbors(leader, leader_gap, follower, follower_gap)
+
+    def _pick(self, rank, target_lane):
+        """order[rank] where rank is in range and still in target_lane, else NO_VEHICLE."""
+        n = self.order.size
+        if n == 0:
+            return np.empty(0, dtype=np.int64)
+        safe_rank = np.minimum(np.maximum(rank, 0), n - 1)
+        valid = (rank >= 0) & (rank < n) & (self.sorted_lane[safe_rank] == target_lane)
+        return np.where(valid, self.order[safe_rank], NO_VEHICLE)
 
 
 def neighbors_in_lane(lane, x, length, target_lane) -> LaneNeighbors:
-    """Who leads and who follows each vehicle if it were in `target_lane` (an array, one per vehicle).
-
-    When target_lane equals the vehicle's own lane, the vehicle itself is skipped.
-    """
-    lane = np.asarray(lane)
-    x = np.asarray(x, dtype=float)
-    length = np.asarray(length, dtype=float)
-    n = x.size
-    sorted_keys, order = _sorted_keys(lane, x)
-    query = target_lane.astype(float) * _LANE_STRIDE + x
-    own = target_lane == lane
-
-    above = np.searchsorted(sorted_keys, query, side="right")
-    below = np.searchsorted(sorted_keys, query, side="left") - 1
-    # In its own lane a vehicle finds itself at `below + 1`; step over it.
-    self_rank = np.empty(n, dtype=np.int64)
-    self_rank[order] = np.arange(n)
-    below = np.where(own, self_rank - 1, below)
-    above = np.where(own, self_rank + 1, above)
-
-    leader = _pick(order, sorted_keys, above, target_lane)
-    follower = _pick(order, sorted_keys, below, target_lane)
-    leader_gap = np.where(leader >= 0, x[leader] - length[leader] - x, np.inf)
-    follower_gap = np.where(follower >= 0, x - length - x[follower], np.inf)
-    return LaneNeighbors(leader, leader_gap, follower, follower_gap)
-
-
-def _pick(order, sorted_keys, rank, target_lane):
-    """order[rank] where rank is in range and still in target_lane, else NO_VEHICLE."""
-    n = order.size
-    if n == 0:
-        return np.empty(0, dtype=np.int64)
-    valid = (rank >= 0) & (rank < n)
-    safe_rank = np.clip(rank, 0, n - 1)
-    in_lane = np.floor(sorted_keys[safe_rank] / _LANE_STRIDE + 0.5) == target_lane
-    # keys are lane*stride + x with 0 <= x < stride/2, so rounding recovers the lane
-    return np.where(valid & in_lane, order[safe_rank], NO_VEHICLE)
+    """One-off query; build a LaneIndex instead when asking several times on the same snapshot."""
+    return LaneIndex.build(lane, x, length).neighbors(target_lane)

@@ -1,0 +1,67 @@
+"""Benchmark: one trustmarl episode against bare `sumo` on the same scenario, in one run.
+
+Both runs use the same network, the same planned demand (same vehicles, same
+traits), the same detectors and the same output files; bare SUMO drives with
+its own LC2013 lane changing and no Python in the loop.
+
+    .venv/bin/python bench/episode.py                      # paper episode: 900 veh/h, 1 h + 5 h
+    .venv/bin/python bench/episode.py --method rule-based --penetration 70
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from trustmarl_cli import __version__
+from trustmarl_cli.run.episode import plan_job_demand, run_episode, sumo_arguments, write_inputs
+from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_binary
+from trustmarl_cli.spec import JobSpec, ScenarioSpec
+
+
+def bare_sumo_seconds(job: JobSpec) -> float:
+    scenario = job.scenario
+    net = build_network(scenario.geometry)
+    lanes = read_lane_geometry(net)
+    end = scenario.end_of_collection_s + scenario.max_drain_s
+    with tempfile.TemporaryDirectory(prefix="bench-") as tmp:
+        workdir = Path(tmp)
+        write_inputs(job, plan_job_demand(job, end), lanes, workdir)
+        command = [str(sumo_binary("sumo")), *sumo_arguments(job, net, workdir, end)]
+        started = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True)
+        return time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--method", default="human")
+    parser.add_argument("--penetration", type=float, default=0.0)
+    parser.add_argument("--density", type=float, default=900.0)
+    parser.add_argument("--warmup", type=float, default=3600.0)
+    parser.add_argument("--duration", type=float, default=18000.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--decision-interval", type=float, default=None, help="override decision_interval_s [s]")
+    args = parser.parse_args()
+    overrides = {} if args.decision_interval is None else {"decision_interval_s": args.decision_interval}
+    scenario = ScenarioSpec(warmup_s=args.warmup, duration_s=args.duration, max_drain_s=0.0, **overrides)
+    job = JobSpec(method=args.method, penetration=args.penetration, density=args.density, seed=args.seed,
+                  scenario=scenario, code_version=__version__)
+    build_network(scenario.geometry)  # neither timing includes the one-off netconvert build
+    bare = bare_sumo_seconds(job)
+    started = time.perf_counter()
+    tables = run_episode(job)
+    ours = time.perf_counter() - started
+    episode = tables["episodes"].to_pylist()[0]
+    print(f"scenario: {args.density:g} veh/h, {args.penetration:g} % CAV, method {args.method}, "
+          f"{episode['simulated_s']:g} s simulated, {episode['n_vehicles']} vehicles collected")
+    print(f"bare sumo      : {bare:8.2f} s")
+    print(f"trustmarl      : {ours:8.2f} s")
+    print(f"ratio          : {ours / bare:8.2f}x (target <= 2.0x for human traffic)")
+
+
+if __name__ == "__main__":
+    main()
