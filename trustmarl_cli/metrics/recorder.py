@@ -36,10 +36,15 @@ class VehicleRecorder:
         self.merge_pet_s = np.zeros(0)
         self.merge_follower_style = np.zeros(0, dtype=np.int8)
         self.min_ttc_s = np.zeros(0)
+        self._aligned_slots: np.ndarray | None = None  # the active set the running sums belong to
+        self._aligned_prev = np.zeros(0)
+        self._aligned_sum = np.zeros(0)
+        self._aligned_steps = 0
         self.merge_encounters = np.zeros(0, dtype=np.int64)
         self.yields = np.zeros(0, dtype=np.int64)
 
     def reserve(self, n_slots: int) -> None:
+        self._flush()
         self.prev_accel = _grow(self.prev_accel, n_slots, 0.0)
         self.has_prev = _grow(self.has_prev, n_slots, False)
         self.jerk_sum = _grow(self.jerk_sum, n_slots, 0.0)
@@ -56,13 +61,31 @@ class VehicleRecorder:
         self.yields = _grow(self.yields, n_slots, 0)
 
     def record_accelerations(self, slots: np.ndarray, accel: np.ndarray) -> None:
-        """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|)."""
-        valid = self.has_prev[slots]
-        jerk = np.abs(accel - self.prev_accel[slots]) / self.step_length_s
-        self.jerk_sum[slots] += np.where(valid, jerk, 0.0)
-        self.jerk_count[slots] += valid
-        self.prev_accel[slots] = accel
-        self.has_prev[slots] = True
+        """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|).
+
+        The active set changes only every few seconds, so between changes the
+        sums live in arrays aligned with it (two array operations a step) and
+        are moved to the per-slot arrays when the set changes.
+        """
+        if slots is not self._aligned_slots:
+            self._flush()
+            self._aligned_slots = slots
+            self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], accel)
+            self._aligned_sum = np.zeros(slots.size)
+            self._aligned_steps = 0
+            self.has_prev[slots] = True
+        self._aligned_sum += np.abs(accel - self._aligned_prev)
+        self._aligned_prev = accel
+        self._aligned_steps += 1
+
+    def _flush(self) -> None:
+        slots = self._aligned_slots
+        if slots is None:
+            return
+        self.jerk_sum[slots] += self._aligned_sum / self.step_length_s
+        self.jerk_count[slots] += self._aligned_steps
+        self.prev_accel[slots] = self._aligned_prev
+        self._aligned_slots = None
 
     def record_lanes(self, slots: np.ndarray, corridor_lane: np.ndarray) -> None:
         """Count changes of corridor lane between decision steps (edge transitions keep the corridor lane)."""
@@ -74,16 +97,18 @@ class VehicleRecorder:
         """Keep each vehicle's smallest time to collision [s] (inf: never closing in)."""
         np.minimum.at(self.min_ttc_s, slots, ttc_s)
 
-    def record_encounters(self, slots: np.ndarray, encounter: np.ndarray, car_following_accel: np.ndarray) -> None:
+    def record_encounters(self, slots: np.ndarray, encounter: np.ndarray, accel: np.ndarray,
+                          car_following_accel: np.ndarray) -> None:
         """Count merge encounters, and those in which the driver measurably slowed for the merger.
 
-        A yield is observed when SUMO's last acceleration lies YIELD_MARGIN below
+        A yield is observed when SUMO's acceleration (`accel`, this step's
+        reading) lies YIELD_MARGIN below
         what IDM would do towards the real leader: the driver slowed for the
         merger, not for the car ahead. This measures behaviour, whatever caused it.
         """
         who = slots[encounter]
         self.merge_encounters[who] += 1
-        self.yields[who] += self.prev_accel[who] < car_following_accel[encounter] - YIELD_MARGIN
+        self.yields[who] += accel[encounter] < car_following_accel[encounter] - YIELD_MARGIN
 
     def record_accel_lane_entry(self, slot: int, time_s: float) -> None:
         if np.isnan(self.accel_lane_entry_s[slot]):
@@ -96,5 +121,6 @@ class VehicleRecorder:
         self.merge_follower_style[slot] = follower_style
 
     def mean_abs_jerk(self, n_slots: int) -> np.ndarray:
+        self._flush()
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.jerk_sum[:n_slots] / self.jerk_count[:n_slots]

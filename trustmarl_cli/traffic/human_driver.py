@@ -73,11 +73,15 @@ class HumanDecisions:
 
 
 def _idm(params: DriverParams, who, speed, gap, leader_speed, time_headway=None):
+    """IDM with the parameters of vehicles `who` (None: every vehicle, in order)."""
+    def pick(values):
+        return values if who is None else values[who]
+
     return idm.idm_acceleration(
         speed, gap, leader_speed,
-        desired_speed=params.desired_speed[who],
-        time_headway=params.time_headway[who] if time_headway is None else time_headway,
-        max_accel=params.max_accel[who],
+        desired_speed=pick(params.desired_speed),
+        time_headway=pick(params.time_headway) if time_headway is None else time_headway,
+        max_accel=pick(params.max_accel),
     )
 
 
@@ -95,9 +99,8 @@ def with_lane_end_obstacle(road: RoadState, gap, leader_speed):
 
 def car_following(road: RoadState, params: DriverParams, own: LaneNeighbors) -> np.ndarray:
     """IDM acceleration of every vehicle towards its leader or the lane-end obstacle (Eqs 1-2)."""
-    everyone = np.arange(road.x.size)
     gap, leader_speed = with_lane_end_obstacle(road, own.leader_gap, _leader_speed(road, own.leader))
-    return _idm(params, everyone, road.speed, gap, leader_speed)
+    return _idm(params, None, road.speed, gap, leader_speed)
 
 
 def mergers(road: RoadState) -> np.ndarray:
@@ -139,7 +142,7 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, 
     yields = target >= 0
     safe_target = np.maximum(target, 0)
     virtual_gap = road.x[safe_target] - road.length[safe_target] - road.x
-    virtual = _idm(params, np.arange(n), road.speed, np.maximum(virtual_gap, idm.MIN_SPACING), road.speed[safe_target])
+    virtual = _idm(params, None, road.speed, np.maximum(virtual_gap, idm.MIN_SPACING), road.speed[safe_target])
     yield_accel = np.minimum(cf_accel, np.maximum(virtual, -YIELD_MAX_DECEL))
 
     closes = near_merge & params.closes_gaps & (ahead >= 0) & (offset_ahead <= GAP_CLOSING_HORIZON_M) & ~yields
@@ -153,15 +156,21 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, 
     return accel, yields, closes, encounter
 
 
-def lane_change_allowed(road: RoadState, direction: int) -> np.ndarray:
-    """Left from lane 1 anywhere, or from the acceleration lane along it; right only from lane 2.
+def lane_change_direction(road: RoadState) -> np.ndarray:
+    """The only lane change each vehicle may consider: LEFT, RIGHT or KEEP (none).
 
-    Nobody enters the acceleration lane from the mainline: it ends.
+    Left from the right lane anywhere, or from the acceleration lane along it;
+    right from the left lane. Nobody enters the acceleration lane from the
+    mainline: it ends. With two mainline lanes no vehicle has two options, so
+    MOBIL needs one pass.
     """
-    if direction == LEFT:
-        on_accel_lane = (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x) & (road.x < road.accel_lane_end_x)
-        return (road.lane == RIGHT_LANE) | on_accel_lane
-    return road.lane == LEFT_LANE
+    on_accel_lane = (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x) & (road.x < road.accel_lane_end_x)
+    left = (road.lane == RIGHT_LANE) | on_accel_lane
+    return np.where(left, LEFT, np.where(road.lane == LEFT_LANE, RIGHT, KEEP)).astype(np.int8)
+
+
+def lane_change_allowed(road: RoadState, direction: int) -> np.ndarray:
+    return lane_change_direction(road) == direction
 
 
 def new_follower_accel_after(road: RoadState, params: DriverParams, target: LaneNeighbors) -> np.ndarray:
@@ -173,35 +182,25 @@ def new_follower_accel_after(road: RoadState, params: DriverParams, target: Lane
 
 def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_accel: np.ndarray) -> np.ndarray:
     """MOBIL decision of every vehicle (Eqs 3-4); cf_accel is its current-lane acceleration."""
-    n = road.x.size
-    lateral = np.full(n, KEEP, dtype=np.int8)
-    everyone = np.arange(n)
-    for direction in (LEFT, RIGHT):
-        candidates = lane_change_allowed(road, direction)
-        if not candidates.any():
-            continue
-        target = road.index.neighbors(road.lane + direction)
-        ego_after = _idm(params, everyone, road.speed, target.leader_gap, _leader_speed(road, target.leader))
+    direction = lane_change_direction(road)
+    target = road.index.neighbors(road.lane + direction)
+    ego_after = _idm(params, None, road.speed, target.leader_gap, _leader_speed(road, target.leader))
 
-        new_f = target.follower
-        has_new = new_f >= 0
-        new_now = np.where(has_new, cf_accel[np.maximum(new_f, 0)], 0.0)
-        new_after = new_follower_accel_after(road, params, target)
+    has_new = target.follower >= 0
+    new_now = np.where(has_new, cf_accel[np.maximum(target.follower, 0)], 0.0)
+    new_after = new_follower_accel_after(road, params, target)
 
-        old_f = own.follower
-        has_old = old_f >= 0
-        of = np.maximum(old_f, 0)
-        old_gap_after = np.where(own.leader >= 0, own.leader_gap + road.length + own.follower_gap, np.inf)
-        old_now = np.where(has_old, cf_accel[of], 0.0)
-        old_after = np.where(
-            has_old, _idm(params, of, road.speed[of], old_gap_after, _leader_speed(road, own.leader)), 0.0
-        )
-        gain = mobil.incentive(ego_after - cf_accel, new_after - new_now, old_after - old_now,
-                               politeness=params.politeness)
-        room = (target.leader_gap > 0) & (target.follower_gap > 0)
-        wants = candidates & room & (gain > mobil.CHANGE_THRESHOLD) & mobil.is_safe(new_after)
-        lateral[_one_per_platoon(wants, gain, own)] = direction
-    return lateral
+    has_old = own.follower >= 0
+    of = np.maximum(own.follower, 0)
+    old_gap_after = np.where(own.leader >= 0, own.leader_gap + road.length + own.follower_gap, np.inf)
+    old_now = np.where(has_old, cf_accel[of], 0.0)
+    old_after = np.where(has_old, _idm(params, of, road.speed[of], old_gap_after, _leader_speed(road, own.leader)), 0.0)
+
+    gain = mobil.incentive(ego_after - cf_accel, new_after - new_now, old_after - old_now,
+                           politeness=params.politeness)
+    room = (target.leader_gap > 0) & (target.follower_gap > 0)
+    wants = (direction != KEEP) & room & (gain > mobil.CHANGE_THRESHOLD) & mobil.is_safe(new_after)
+    return np.where(_one_per_platoon(wants, gain, own), direction, KEEP).astype(np.int8)
 
 
 def _one_per_platoon(wants: np.ndarray, gain: np.ndarray, own: LaneNeighbors) -> np.ndarray:

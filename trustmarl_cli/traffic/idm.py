@@ -27,12 +27,12 @@ def idm_acceleration(speed, gap, leader_speed, *, desired_speed=DESIRED_SPEED, t
                      max_accel=MAX_ACCEL, comfort_decel=COMFORT_DECEL, min_gap=MIN_GAP, delta=DELTA):
     """Eq 1: a [1 - (v/v_d)^delta - (s*/s)^2] [m/s^2].
 
-    `gap` is bumper to bumper [m]; an infinite gap means no leader (free road).
+    `gap` is bumper to bumper [m]; an infinite gap means no leader (free road),
+    for which s*/s is 0.
     """
     speed = np.asarray(speed, dtype=float)
     free_term = (speed / desired_speed) ** delta
     s_star = desired_gap(speed, speed - leader_speed, time_headway=time_headway, max_accel=max_accel,
                          comfort_decel=comfort_decel, min_gap=min_gap)
-    with np.errstate(invalid="ignore"):
-        interaction = np.where(np.isinf(gap), 0.0, (s_star / np.maximum(gap, MIN_SPACING)) ** 2)
+    interaction = (s_star / np.maximum(gap, MIN_SPACING)) ** 2
     return max_accel * (1.0 - free_term - interaction)
