@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, VEHICLES_SCHEMA
+from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, TRUST_SCHEMA, VEHICLES_SCHEMA
 from trustmarl_cli.spec.models import JobSpec, MatrixSpec, ScenarioSpec
 
 KNOWN_METHODS = ["human", "rule-based"]
@@ -70,15 +70,17 @@ def _row(schema: pa.Schema, job_id: str, value: float, **given) -> dict:
 
 
 def fake_tables(job: JobSpec, n_vehicles: int = 3, value: float = 1.0) -> dict[str, pa.Table]:
-    """Schema-conforming episodes, vehicles and flows tables for one job."""
+    """Schema-conforming episodes, vehicles, flows and trust tables for one job."""
     job_id = job.job_id
     episodes = [_row(EPISODES_SCHEMA, job_id, value, scenario_hash=job.scenario_hash, code_version=job.code_version)]
     vehicles = [_row(VEHICLES_SCHEMA, job_id, value, vehicle_id=f"v{i}") for i in range(n_vehicles)]
     flows = [_row(FLOWS_SCHEMA, job_id, value, begin_s=60.0 * i, end_s=60.0 * (i + 1)) for i in range(2)]
+    trust = [_row(TRUST_SCHEMA, job_id, value, begin_s=60.0 * i, end_s=60.0 * (i + 1)) for i in range(2)]
     return {
         "episodes": pa.Table.from_pylist(episodes, schema=EPISODES_SCHEMA),
         "vehicles": pa.Table.from_pylist(vehicles, schema=VEHICLES_SCHEMA),
         "flows": pa.Table.from_pylist(flows, schema=FLOWS_SCHEMA),
+        "trust": pa.Table.from_pylist(trust, schema=TRUST_SCHEMA),
     }
 
 

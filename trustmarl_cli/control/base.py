@@ -15,6 +15,7 @@ import numpy as np
 
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import DriverParams, HumanDecisions, RoadState
+from trustmarl_cli.trust.tracker import TrustView
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class TrafficState:
     is_ramp: np.ndarray  # bool: entered from the ramp
     has_merged: np.ndarray  # bool: ramp vehicle already on the mainline
     slot: np.ndarray  # stable per-episode vehicle index (survives other vehicles leaving)
+    trust: TrustView | None = None  # T_ij between vehicles of this step; every method's episode tracks it
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,8 @@ class Actions:
 
     accel: np.ndarray  # desired acceleration [m/s^2]; NaN defers to SUMO's IDM
     lateral: np.ndarray  # int8: 0 keep, +1 left, -1 right
+    n_games: int = 0  # lane-change games played at this step (Section 4.3)
+    n_cooperative_games: int = 0  # of those, cooperative ones (Eqs 20-21)
 
     @staticmethod
     def defer(n: int) -> Actions:

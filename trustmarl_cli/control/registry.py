@@ -9,12 +9,16 @@ from trustmarl_cli.errors import UnknownMethodError
 
 def _factories() -> dict[str, Callable[[], object]]:
     # Imported lazily so that listing methods never builds a controller.
+    from trustmarl_cli.control.game_theory import GameTheoryController
     from trustmarl_cli.control.human import HumanController
     from trustmarl_cli.control.rule_based import RuleBasedController
+    from trustmarl_cli.control.trust_sensitive import TrustSensitiveController
 
     return {
+        "game-theory": GameTheoryController,
         "human": HumanController,
         "rule-based": RuleBasedController,
+        "trust-sensitive-hv": TrustSensitiveController,
     }
 
 

@@ -46,6 +46,11 @@ EPISODES_SCHEMA = pa.schema(
         ("mean_abs_jerk_cav_mps3", pa.float64()),
         ("mean_merge_wait_s", pa.float64()),
         ("mainline_throughput_vph", pa.float64()),
+        # Eqs 7-13 over every CAV decision step of the collection window, for every method (NaN without CAVs)
+        ("mean_lambda", pa.float64()),
+        ("mean_reward_self", pa.float64()),
+        ("mean_reward_coop", pa.float64()),
+        ("mean_reward_total", pa.float64()),
     ]
 )
 
@@ -87,8 +92,35 @@ FLOWS_SCHEMA = pa.schema(
     ]
 )
 
+# One row per detector period of the collection window (docs/decisions/trust_integration.md).
+# Trust means are of T_ij right after each δ observation (Eq 18) of a neighbour j by a CAV i;
+# j's group is its true style, used for reporting only.
+TRUST_SCHEMA = pa.schema(
+    [
+        ("job_id", pa.string()),
+        ("begin_s", pa.float64()),
+        ("end_s", pa.float64()),
+        ("mean_trust_cooperative", pa.float64()),  # NaN when no such pair in the interval
+        ("mean_trust_normal", pa.float64()),
+        ("mean_trust_aggressive", pa.float64()),
+        ("mean_trust_cav", pa.float64()),
+        ("n_trust_cooperative", pa.int64()),  # observations behind each mean
+        ("n_trust_normal", pa.int64()),
+        ("n_trust_aggressive", pa.int64()),
+        ("n_trust_cav", pa.int64()),
+        ("n_observations", pa.int64()),  # δ observations (Eq 18) in the interval
+        ("cooperative_observation_share", pa.float64()),  # share with δ = 1
+        ("n_games", pa.int64()),  # lane-change games played (partner within scan range)
+        ("n_cooperative_games", pa.int64()),
+        ("cooperative_game_share", pa.float64()),  # NaN without games
+        ("mean_lambda", pa.float64()),  # λ (Eq 13) over CAV decision steps
+        ("mean_reward_total", pa.float64()),  # R (Eq 7) over CAV decision steps
+    ]
+)
+
 TABLE_SCHEMAS: dict[str, pa.Schema] = {
     "episodes": EPISODES_SCHEMA,
     "vehicles": VEHICLES_SCHEMA,
     "flows": FLOWS_SCHEMA,
+    "trust": TRUST_SCHEMA,
 }

@@ -1,4 +1,4 @@
-"""Episode records + SUMO's own outputs -> the episodes, vehicles and flows tables (docs/metrics.md).
+"""Episode records + SUMO's own outputs -> the episodes, vehicles, flows and trust tables (docs/metrics.md).
 
 Only vehicles that depart inside the collection window count; the warm-up is
 excluded from every metric.
@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 
 from trustmarl_cli.metrics.recorder import VehicleRecorder
-from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, VEHICLES_SCHEMA
+from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, TRUST_SCHEMA, VEHICLES_SCHEMA
 from trustmarl_cli.sim.outputs import Collision, LoopInterval, Trips
 from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.traffic.drivers import STYLE_NAMES
@@ -161,15 +161,26 @@ def episode_row(job: JobSpec, vehicles: dict, flows: dict, sumo_out: EpisodeOutp
     }
 
 
+TRUST_MEANS = ("mean_lambda", "mean_reward_self", "mean_reward_coop", "mean_reward_total")
+
+
 def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs,
-                 simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str) -> dict[str, pa.Table]:
+                 simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str,
+                 trust_means: dict[str, float] | None = None,
+                 trust_intervals: dict[str, np.ndarray] | None = None) -> dict[str, pa.Table]:
+    """The four tables of one episode; without trust results the reward columns are NaN and `trust` is empty."""
     vehicles = vehicle_columns(job, roster, recorder, sumo_out)
     flows = flow_rows(job, sumo_out.loops)
     episode = episode_row(job, vehicles, flows, sumo_out, simulated_s, wall_time_s, code_version, sumo_version)
+    episode.update({name: float("nan") for name in TRUST_MEANS})
+    episode.update(trust_means or {})
     n_vehicles = len(vehicles["vehicle_id"])
     n_flows = len(flows["group"])
+    trust = trust_intervals or {name: [] for name in TRUST_SCHEMA.names if name != "job_id"}
+    n_trust = len(trust["begin_s"])
     return {
         "episodes": pa.Table.from_pylist([episode], schema=EPISODES_SCHEMA),
         "vehicles": pa.table({"job_id": [job.job_id] * n_vehicles, **vehicles}, schema=VEHICLES_SCHEMA),
         "flows": pa.table({"job_id": [job.job_id] * n_flows, **flows}, schema=FLOWS_SCHEMA),
+        "trust": pa.table({"job_id": [job.job_id] * n_trust, **trust}, schema=TRUST_SCHEMA),
     }

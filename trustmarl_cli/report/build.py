@@ -1,4 +1,4 @@
-"""Build `report.md`, its two PNG figures and `cells.csv` from a results folder.
+"""Build `report.md`, its PNG figures and `cells.csv` from a results folder.
 
 The report is read-only towards the results: it reads `RESULTS/<table>/...`,
 counts `RESULTS/_failures/*.json`, and writes only inside `out_dir`. It is meant
@@ -17,7 +17,15 @@ from pathlib import Path
 import pandas as pd
 
 from trustmarl_cli.errors import OutputError, ResultsError
-from trustmarl_cli.report.figures import FLOW_GROUPS, SHARED_ZERO_LABEL, method_colors, plot_flows, plot_metric_grid
+from trustmarl_cli.report.figures import (
+    FLOW_GROUPS,
+    SHARED_ZERO_LABEL,
+    mean_trust,
+    method_colors,
+    plot_flows,
+    plot_metric_grid,
+    plot_trust,
+)
 from trustmarl_cli.report.load import load_table
 from trustmarl_cli.report.stats import (
     CI_LEVEL,
@@ -32,6 +40,7 @@ REPORT_MD = "report.md"
 CELLS_CSV = "cells.csv"
 GRID_PNG = "metrics_grid.png"
 FLOWS_PNG = "flows.png"
+TRUST_PNG = "trust.png"
 
 
 def build_report(
@@ -52,6 +61,7 @@ def build_report(
     warnings: list[str] = []
     episodes = load_table(results_dir, "episodes", warnings_out=warnings)
     flows = _load_optional(results_dir, "flows", warnings)
+    trust = _load_optional(results_dir, "trust", warnings)  # None for results older than the trust table
     methods = sorted(episodes["method"].unique())
     penetrations = sorted(episodes["penetration"].unique())
     densities = sorted(episodes["density"].unique())
@@ -67,6 +77,9 @@ def build_report(
     flow_cell = _choose_flow_cell(flows, flow_density, flow_penetration)
     if flow_cell is not None:
         plot_flows(flows, out_dir / FLOWS_PNG, density=flow_cell[0], penetration=flow_cell[1], colors=colors)
+    has_trust = trust is not None and not mean_trust(trust).empty
+    if has_trust:
+        plot_trust(trust, out_dir / TRUST_PNG)
     cells.to_csv(out_dir / CELLS_CSV, index=False)
 
     duplicates = int(episodes.duplicated(["method", "penetration", "density", "seed"]).sum())
@@ -89,6 +102,7 @@ def build_report(
         _zero_note(penetrations, differs),
         "",
         *_flow_section(flows, flow_cell, flow_density, flow_penetration),
+        *_trust_section(trust, has_trust),
         f"## Every cell (mean ± {level * 100:g} % CI half-width over seeds)",
         "",
         *cells_markdown(cells),
@@ -198,6 +212,31 @@ def _zero_note(penetrations: list[float], differs: bool) -> str:
         "instead of identical per-method points (its interval pools all seeds run at 0 %); dotted lines join it "
         "to each method's first CAV penetration. The table below still lists every method's 0 % cell."
     )
+
+
+def _trust_section(trust: pd.DataFrame | None, has_trust: bool) -> list[str]:
+    title = ["## Trust over time (Section 4.2)", ""]
+    if not has_trust:
+        return [*title, "No trust data in these results (no readable `trust` table, or no CAV met a neighbour).", ""]
+    lines = [
+        *title,
+        f"![Trust over time by driving style]({TRUST_PNG})",
+        "",
+        "Mean trust T_ij of CAVs towards a neighbour right after each interaction with it, by the "
+        "neighbour's true style (used for this plot only, never by a controller), pooled over penetrations, "
+        "densities and seeds. The dashed line is τ = 0.4: below it a CAV plays non-cooperatively.",
+        "",
+        "| Method | Games | Cooperative games (%) | δ observations | δ = 1 (%) |",
+        "|---|---|---|---|---|",
+    ]
+    for method, rows in trust.groupby("method"):
+        games, coop = int(rows["n_games"].sum()), int(rows["n_cooperative_games"].sum())
+        obs = int(rows["n_observations"].sum())
+        good = float((rows["cooperative_observation_share"].fillna(0.0) * rows["n_observations"]).sum())
+        coop_pct = f"{100.0 * coop / games:.1f}" if games else "n/a"
+        good_pct = f"{100.0 * good / obs:.1f}" if obs else "n/a"
+        lines.append(f"| {method} | {games} | {coop_pct} | {obs} | {good_pct} |")
+    return [*lines, ""]
 
 
 def _flow_section(flows, flow_cell, density, penetration) -> list[str]:

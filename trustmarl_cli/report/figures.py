@@ -207,12 +207,95 @@ def plot_flows(
     return out_path
 
 
+TRUST_GROUPS: dict[str, tuple[str, str]] = {
+    "cooperative": ("cooperative humans", "tab:green"),
+    "normal": ("normal humans", "tab:blue"),
+    "aggressive": ("aggressive humans", "tab:red"),
+    "cav": ("CAVs", "tab:grey"),
+}
+"""Trusted-vehicle groups of the trust plot (true style, for reporting only), with label and colour."""
+
+
+def mean_trust(trust: pd.DataFrame) -> pd.DataFrame:
+    """Observation-weighted mean trust per (method, group, interval), pooled over cells and seeds.
+
+    Returns long rows: method, group, begin_s, end_s, trust, n (observations), n_jobs.
+    """
+    rows = []
+    for group in TRUST_GROUPS:
+        mean, count = f"mean_trust_{group}", f"n_trust_{group}"
+        if mean not in trust or count not in trust:
+            continue
+        part = trust[["method", "job_id", "begin_s", "end_s", mean, count]].copy()
+        part = part[(part[count] > 0) & np.isfinite(part[mean])]
+        part["weighted"] = part[mean] * part[count]
+        agg = part.groupby(["method", "begin_s", "end_s"], as_index=False).agg(
+            weighted=("weighted", "sum"), n=(count, "sum"), n_jobs=("job_id", "nunique"))
+        agg["trust"] = agg["weighted"] / agg["n"]
+        agg["group"] = group
+        rows.append(agg.drop(columns="weighted"))
+    if not rows:
+        return pd.DataFrame(columns=["method", "group", "begin_s", "end_s", "trust", "n", "n_jobs"])
+    return pd.concat(rows, ignore_index=True).sort_values(["method", "group", "begin_s"], ignore_index=True)
+
+
+def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4) -> Path:
+    """Write trust over time towards cooperative, normal and aggressive humans and CAVs, one panel per method.
+
+    Each line is the mean T_ij right after every δ observation of a neighbour of that group in the
+    interval, pooled over penetrations, densities and seeds; the dashed line is τ (Eq 19). A method without
+    trust data gets a "no data" panel instead of failing.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    means = mean_trust(trust)
+    methods = sorted(trust["method"].unique()) if "method" in trust else []
+    methods = methods or ["(none)"]
+    hours = bool(len(means)) and float(means["end_s"].max()) >= 2 * 3600.0
+    scale, unit = (3600.0, "h") if hours else (60.0, "min")
+    ncols = min(len(methods), 4)
+    nrows = math.ceil(len(methods) / ncols)
+    fig = Figure(figsize=(4.2 * ncols + 0.5, 3.4 * nrows + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
+    for k, method in enumerate(methods):
+        ax = axes[k // ncols][k % ncols]
+        mine = means[means["method"] == method]
+        for group, (label, color) in TRUST_GROUPS.items():
+            rows = mine[mine["group"] == group]
+            if rows.empty:
+                continue
+            middle = 0.5 * (rows["begin_s"] + rows["end_s"]) / scale
+            overall = float((rows["trust"] * rows["n"]).sum() / rows["n"].sum())
+            ax.plot(middle, rows["trust"], color=color, marker=".", label=f"{label} (mean {overall:.2f})")
+        ax.axhline(tau, color="black", linestyle="--", linewidth=1.0, label=f"τ = {tau:g}")
+        if mine.empty:
+            ax.text(0.5, 0.5, "no trust data", ha="center", va="center", transform=ax.transAxes, color="grey")
+        ax.set_title(method)
+        ax.set_ylim(0.0, 1.0)
+        ax.set_xlabel(f"simulation time ({unit}, interval midpoint)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="small", frameon=False, loc="lower left")
+    for k in range(len(methods), nrows * ncols):
+        axes[k // ncols][k % ncols].set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("mean trust T_ij of CAVs towards ...")
+    fig.suptitle("Trust over time by the trusted vehicle's true driving style (pooled over cells and seeds)")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
 __all__ = [
     "FLOW_GROUPS",
+    "TRUST_GROUPS",
     "MISSING_LABEL",
     "SHARED_ZERO_LABEL",
     "mean_flows",
+    "mean_trust",
     "method_colors",
     "plot_flows",
     "plot_metric_grid",
+    "plot_trust",
 ]

@@ -30,6 +30,8 @@ from trustmarl_cli.sim.session import SumoSession
 from trustmarl_cli.spec import JobSpec, ScenarioSpec
 from trustmarl_cli.traffic.demand import DemandPlan, plan_demand
 from trustmarl_cli.traffic.human_driver import RoadState, human_decisions
+from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.tracker import TrustTracker
 
 TELEPORT_AFTER_S = 300.0  # SUMO removes a vehicle stuck this long [s]
 PET_LOOKAROUND_M = 200.0  # neighbours farther than this do not enter the merge PET [m]
@@ -189,14 +191,15 @@ def merge_zone_ttc(road: RoadState, human, exit_length_m: float) -> np.ndarray:
 
 
 def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
-            controller: Controller, scenario: ScenarioSpec, time_s: float) -> None:
-    """Read the full state, run the driver model and the controller, send the commands."""
+            controller: Controller, scenario: ScenarioSpec, time_s: float, accel_now: np.ndarray,
+            tracker: TrustTracker) -> None:
+    """Read the full state, observe trust and rewards, run the driver model and the controller, send commands."""
     ids, slots = fleet.active_ids, fleet.active_slots
     code = lanes.codes(session.lanes(ids))
     on_lane = lanes.corridor[code] >= 0
     if not on_lane.all():
         keep = np.flatnonzero(on_lane)
-        ids, slots, code = [ids[k] for k in keep], slots[keep], code[keep]
+        ids, slots, code, accel_now = [ids[k] for k in keep], slots[keep], code[keep], accel_now[keep]
     if not ids:
         return
     corridor = lanes.corridor[code]
@@ -212,19 +215,25 @@ def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Vehi
     params = fleet.driver_params(slots)
     human = human_decisions(road, params)
     recorder.record_ttc(slots, merge_zone_ttc(road, human, geometry.merge_exit_length_m))
-    recorder.record_encounters(slots, human.merge_encounter, human.car_following_accel)
+    recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)
     is_cav = fleet.plan.is_cav[slots]
+    # The true style enters only the trust table's per-style means, never trust or a decision.
+    trust = tracker.observe(time_s, road, human, is_cav, slots, fleet.plan.traits.style[slots],
+                            recorder.jerk_sum[slots], recorder.jerk_count[slots])
     state = TrafficState(
         time_s=time_s, road=road, params=params, human=human, is_cav=is_cav,
-        is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots,
+        is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=trust,
     )
     cav_index = np.flatnonzero(is_cav)
     lateral = human.lateral.copy()
     accel = human.accel_override.copy()
+    n_games = n_cooperative_games = 0
     if cav_index.size:
         actions = controller.act(state, cav_index)
         lateral[cav_index] = actions.lateral
         accel[cav_index] = actions.accel
+        n_games, n_cooperative_games = actions.n_games, actions.n_cooperative_games
+    tracker.record_intents(time_s, road, is_cav, slots, lateral, n_games, n_cooperative_games)
     hold = scenario.decision_interval_s
     changing = np.flatnonzero(lateral != 0)
     if changing.size:
@@ -235,7 +244,8 @@ def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Vehi
 
 
 def simulate(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
-             controller: Controller, scenario: ScenarioSpec, clock: EpisodeClock) -> float:
+             controller: Controller, scenario: ScenarioSpec, clock: EpisodeClock,
+             tracker: TrustTracker) -> float:
     """Step SUMO until the collected vehicles have finished (or the drain limit); return simulated seconds."""
     watch = MergeWatch()
     step = 0
@@ -253,11 +263,14 @@ def simulate(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Veh
         if arrived:
             fleet.remove(arrived)
             watch.forget(set(arrived))
+            tracker.departed(np.fromiter(map(fleet.slot_of.__getitem__, arrived), dtype=np.int64,
+                                         count=len(arrived)))
+        accel_now = session.accelerations(fleet.active_ids)
         if fleet.active_ids:
-            recorder.record_accelerations(fleet.active_slots, session.accelerations(fleet.active_ids))
+            recorder.record_accelerations(fleet.active_slots, accel_now)
             watch.update(session, fleet, recorder, time_s)
         if step % clock.decision_every == 0:
-            _decide(session, fleet, lanes, recorder, controller, scenario, time_s)
+            _decide(session, fleet, lanes, recorder, controller, scenario, time_s, accel_now, tracker)
             if time_s >= clock.end_of_collection_s and _collection_done(fleet, clock):
                 break
         if time_s >= clock.hard_end_s:
@@ -275,7 +288,7 @@ def _collection_done(fleet: Fleet, clock: EpisodeClock) -> bool:
 
 
 def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
-    """Run one job in SUMO and return its episodes, vehicles and flows tables.
+    """Run one job in SUMO and return its episodes, vehicles, flows and trust tables.
 
     wall_budget_s bounds the episode's wall-clock time: past it the episode
     raises SimulationError, so one runaway job cannot hold a worker forever.
@@ -296,11 +309,15 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
     fleet = Fleet(plan, scenario.drivers)
     recorder = VehicleRecorder(scenario.step_length_s)
     recorder.reserve(plan.size)
+    tracker = TrustTracker(plan.size, warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
+                           interval_s=scenario.detector_period_s,
+                           params=TrustParams(scan_range_m=scenario.cav_scan_range_m))
     with tempfile.TemporaryDirectory(prefix="trustmarl-") as tmp:
         workdir = Path(tmp)
         write_inputs(job, plan, lanes, workdir)
         with SumoSession(sumo_arguments(job, net, workdir, hard_end + 1.0)) as session:
-            simulated = simulate(session, fleet, LaneTable.build(lanes), recorder, controller, scenario, clock)
+            simulated = simulate(session, fleet, LaneTable.build(lanes), recorder, controller, scenario, clock,
+                                 tracker)
         sumo_out = EpisodeOutputs(
             trips=outputs.read_tripinfo(workdir / "tripinfo.xml"),
             collisions=outputs.read_collisions(workdir / "collisions.xml"),
@@ -310,5 +327,5 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
     return build_tables(
         job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out, simulated_s=simulated,
         wall_time_s=time.perf_counter() - started, code_version=trustmarl_cli.__version__,
-        sumo_version=sumo_version(),
+        sumo_version=sumo_version(), trust_means=tracker.episode_means(), trust_intervals=tracker.interval_columns(),
     )
