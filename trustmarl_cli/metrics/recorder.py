@@ -120,6 +120,11 @@ class VehicleRecorder:
         self.merge_pet_s[slot] = pet_s
         self.merge_follower_style[slot] = follower_style
 
+    def jerk_totals(self, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Up-to-date cumulative |jerk| sum [m/s^3 * steps] and step count of these vehicles."""
+        self._flush()
+        return self.jerk_sum[slots], self.jerk_count[slots]
+
     def mean_abs_jerk(self, n_slots: int) -> np.ndarray:
         self._flush()
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -219,7 +219,7 @@ def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Vehi
     is_cav = fleet.plan.is_cav[slots]
     # The true style enters only the trust table's per-style means, never trust or a decision.
     trust = tracker.observe(time_s, road, human, is_cav, slots, fleet.plan.traits.style[slots],
-                            recorder.jerk_sum[slots], recorder.jerk_count[slots])
+                            *recorder.jerk_totals(slots))
     state = TrafficState(
         time_s=time_s, road=road, params=params, human=human, is_cav=is_cav,
         is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=trust,

@@ -25,6 +25,7 @@ import numpy as np
 
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, HumanDecisions, RoadState, with_lane_end_obstacle
+from trustmarl_cli.traffic.neighbors import LaneNeighbors
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import (
     cooperation_factor,
@@ -172,6 +173,10 @@ class TrustTracker:
         """
         p, n = self.params, slots.size
         rows = self._rows_for(slots)
+        if not is_cav.any() and self._intent[0].size == 0:
+            # No CAV observes anyone: nothing to judge or reward (all-human traffic costs nothing here).
+            self._remember(time_s, road, human.own, slots, jerk_sum, jerk_count)
+            return TrustView(self.memory, rows, p.tau)
         local = self._local
         local[slots] = np.arange(n)
         k = self._interval(time_s)
@@ -271,15 +276,19 @@ class TrustTracker:
                 self.sums["total"] += tot_sum
                 self.agent_steps += cav.size
 
-        # --- remember this step
+        self._remember(time_s, road, own, slots, jerk_sum, jerk_count)
+        local[slots] = -1  # only this step's vehicles are ever mapped
+        return TrustView(self.memory, rows, p.tau)
+
+    def _remember(self, time_s: float, road: RoadState, own: LaneNeighbors, slots: np.ndarray,
+                  jerk_sum: np.ndarray, jerk_count: np.ndarray) -> None:
+        """What the next step compares against: speeds, lanes, leaders and jerk totals of this one."""
         self._prev_speed[slots] = road.speed
         self._prev_lane[slots] = road.lane
         self._prev_leader[slots] = np.where(own.leader >= 0, slots[np.maximum(own.leader, 0)], -1)
         self._prev_jerk_sum[slots] = jerk_sum
         self._prev_jerk_count[slots] = jerk_count
         self._prev_time = time_s
-        local[slots] = -1  # only this step's vehicles are ever mapped
-        return TrustView(self.memory, rows, p.tau)
 
     def record_intents(self, time_s: float, road: RoadState, is_cav: np.ndarray, slots: np.ndarray,
                        lateral: np.ndarray, n_games: int = 0, n_cooperative_games: int = 0) -> None:
