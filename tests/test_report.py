@@ -204,3 +204,14 @@ def test_flow_plot_tolerates_a_missing_group(tmp_path):
     flows = table.assign(method="human", penetration=70.0, density=900.0, seed=0)
     path = plot_flows(flows, tmp_path / "flows.png", density=900.0, penetration=70.0)
     assert matplotlib.image.imread(path).shape[0] > 0
+
+
+def test_rolling_weighted_mean_pools_neighbouring_intervals_by_weight():
+    from trustmarl_cli.report.stats import rolling_weighted_mean
+
+    values = np.array([1.0, 0.0, np.nan, 0.5])
+    weights = np.array([3.0, 1.0, 5.0, 2.0])
+    smooth = rolling_weighted_mean(values, weights, 3)
+    # centred windows: [1,0] -> (3*1 + 1*0)/4; [1,0,nan] -> 3/4; [0,nan,0.5] -> (0 + 1)/3; [nan,0.5] -> 0.5
+    np.testing.assert_allclose(smooth, [0.75, 0.75, 1.0 / 3.0, 0.5])
+    assert np.isnan(rolling_weighted_mean(np.array([np.nan]), np.array([1.0]), 3)[0])

@@ -20,6 +20,7 @@ from trustmarl_cli.errors import OutputError, ResultsError
 from trustmarl_cli.report.figures import (
     FLOW_GROUPS,
     SHARED_ZERO_LABEL,
+    TRUST_SMOOTHING,
     mean_trust,
     method_colors,
     plot_flows,
@@ -224,7 +225,9 @@ def _trust_section(trust: pd.DataFrame | None, has_trust: bool) -> list[str]:
         "",
         "Mean trust T_ij of CAVs towards a neighbour right after each interaction with it, by the "
         "neighbour's true style (used for this plot only, never by a controller), pooled over penetrations, "
-        "densities and seeds. The dashed line is τ = 0.4: below it a CAV plays non-cooperatively.",
+        "densities and seeds. Dots are single intervals; lines are their moving average over "
+        f"{TRUST_SMOOTHING} intervals, weighted by the number of observations. The dashed line is τ = 0.4: "
+        "below it a CAV plays non-cooperatively.",
         "",
         "| Method | Games | Cooperative games (%) | δ observations | δ = 1 (%) |",
         "|---|---|---|---|---|",

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from trustmarl_cli.report.stats import CI_LEVEL, METRICS
+from trustmarl_cli.report.stats import CI_LEVEL, METRICS, rolling_weighted_mean
 
 FLOW_GROUPS: dict[str, str] = {
     "bottleneck": "Bottleneck flow",
@@ -31,6 +31,7 @@ FLOW_GROUPS: dict[str, str] = {
 
 SHARED_ZERO_LABEL = "all methods (0 % CAV, same traffic)"
 MISSING_LABEL = "missing cell"
+TRUST_SMOOTHING = 5  # intervals in the trust plot's moving average (5 min at the default 60 s period)
 
 
 def method_colors(methods: Sequence[str]) -> dict[str, tuple[float, float, float, float]]:
@@ -239,12 +240,13 @@ def mean_trust(trust: pd.DataFrame) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True).sort_values(["method", "group", "begin_s"], ignore_index=True)
 
 
-def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4) -> Path:
+def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4, window: int = TRUST_SMOOTHING) -> Path:
     """Write trust over time towards cooperative, normal and aggressive humans and CAVs, one panel per method.
 
-    Each line is the mean T_ij right after every δ observation of a neighbour of that group in the
-    interval, pooled over penetrations, densities and seeds; the dashed line is τ (Eq 19). A method without
-    trust data gets a "no data" panel instead of failing.
+    Dots are the mean T_ij right after every δ observation of a neighbour of that group in one
+    interval, pooled over penetrations, densities and seeds; the line is their observation-weighted
+    moving average over `window` intervals; the dashed line is τ (Eq 19). A method without trust data
+    gets a "no data" panel instead of failing.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -266,9 +268,12 @@ def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4) -> Path
             rows = mine[mine["group"] == group]
             if rows.empty:
                 continue
+            rows = rows.sort_values("begin_s")
             middle = 0.5 * (rows["begin_s"] + rows["end_s"]) / scale
             overall = float((rows["trust"] * rows["n"]).sum() / rows["n"].sum())
-            ax.plot(middle, rows["trust"], color=color, marker=".", label=f"{label} (mean {overall:.2f})")
+            smooth = rolling_weighted_mean(rows["trust"].to_numpy(), rows["n"].to_numpy(), window)
+            ax.plot(middle, rows["trust"], color=color, marker=".", linestyle="none", alpha=0.3)
+            ax.plot(middle, smooth, color=color, label=f"{label} (mean {overall:.2f})")
         ax.axhline(tau, color="black", linestyle="--", linewidth=1.0, label=f"τ = {tau:g}")
         if mine.empty:
             ax.text(0.5, 0.5, "no trust data", ha="center", va="center", transform=ax.transAxes, color="grey")

@@ -173,3 +173,19 @@ def pooled_zero_penetration(
     zero = episodes[episodes["penetration"] == 0.0]
     return summarize_cells(zero.assign(method=ALL_METHODS), metrics, level)
 
+
+
+def rolling_weighted_mean(values, weights, window: int) -> np.ndarray:
+    """Centred moving average of `values` over `window` neighbours, each weighted by `weights`.
+
+    Used for the trust plot, where an interval holds only a handful of δ
+    observations: a window pools them so the trend by style is readable.
+    NaN values (or zero weight) do not count; a window with no weight is NaN.
+    """
+    values = np.asarray(values, dtype=float)
+    weights = np.where(np.isnan(values), 0.0, np.asarray(weights, dtype=float))
+    kernel = np.ones(max(int(window), 1))
+    weighted = np.convolve(np.nan_to_num(values) * weights, kernel, mode="same")
+    total = np.convolve(weights, kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, weighted / total, np.nan)
