@@ -215,3 +215,5 @@ def test_rolling_weighted_mean_pools_neighbouring_intervals_by_weight():
     # centred windows: [1,0] -> (3*1 + 1*0)/4; [1,0,nan] -> 3/4; [0,nan,0.5] -> (0 + 1)/3; [nan,0.5] -> 0.5
     np.testing.assert_allclose(smooth, [0.75, 0.75, 1.0 / 3.0, 0.5])
     assert np.isnan(rolling_weighted_mean(np.array([np.nan]), np.array([1.0]), 3)[0])
+    short = rolling_weighted_mean(np.array([0.2, 0.4]), np.array([1.0, 1.0]), 5)  # window longer than the series
+    np.testing.assert_allclose(short, [0.3, 0.3])

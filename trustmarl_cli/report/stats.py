@@ -185,7 +185,12 @@ def rolling_weighted_mean(values, weights, window: int) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     weights = np.where(np.isnan(values), 0.0, np.asarray(weights, dtype=float))
     kernel = np.ones(max(int(window), 1))
-    weighted = np.convolve(np.nan_to_num(values) * weights, kernel, mode="same")
-    total = np.convolve(weights, kernel, mode="same")
+    start = (kernel.size - 1) // 2  # "full" then slice: "same" would return the kernel's length when longer
+
+    def centred_sum(series: np.ndarray) -> np.ndarray:
+        return np.convolve(series, kernel, mode="full")[start:start + series.size]
+
+    weighted = centred_sum(np.nan_to_num(values) * weights)
+    total = centred_sum(weights)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, weighted / total, np.nan)
