@@ -36,31 +36,48 @@ def bare_sumo_seconds(job: JobSpec) -> float:
         return time.perf_counter() - started
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--method", default="human")
-    parser.add_argument("--penetration", type=float, default=0.0)
+def episode_parser(description: str, *, method: str, penetration: float) -> argparse.ArgumentParser:
+    """The options every episode benchmark takes; defaults are one paper episode (1 h + 5 h)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--method", default=method)
+    parser.add_argument("--penetration", type=float, default=penetration)
     parser.add_argument("--density", type=float, default=900.0)
     parser.add_argument("--warmup", type=float, default=3600.0)
     parser.add_argument("--duration", type=float, default=18000.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decision-interval", type=float, default=None, help="override decision_interval_s [s]")
-    args = parser.parse_args()
+    return parser
+
+
+def job_from(args: argparse.Namespace) -> JobSpec:
     overrides = {} if args.decision_interval is None else {"decision_interval_s": args.decision_interval}
     scenario = ScenarioSpec(warmup_s=args.warmup, duration_s=args.duration, max_drain_s=0.0, **overrides)
-    job = JobSpec(method=args.method, penetration=args.penetration, density=args.density, seed=args.seed,
-                  scenario=scenario, code_version=__version__)
-    build_network(scenario.geometry)  # neither timing includes the one-off netconvert build
+    return JobSpec(method=args.method, penetration=args.penetration, density=args.density, seed=args.seed,
+                   scenario=scenario, code_version=__version__)
+
+
+def compare_with_bare_sumo(job: JobSpec) -> tuple[float, float, dict]:
+    """(bare sumo seconds, trustmarl seconds, trustmarl's tables), measured back to back."""
+    build_network(job.scenario.geometry)  # neither timing includes the one-off netconvert build
     bare = bare_sumo_seconds(job)
     started = time.perf_counter()
     tables = run_episode(job)
-    ours = time.perf_counter() - started
+    return bare, time.perf_counter() - started, tables
+
+
+def print_comparison(job: JobSpec, bare: float, ours: float, tables: dict, target: float) -> None:
     episode = tables["episodes"].to_pylist()[0]
-    print(f"scenario: {args.density:g} veh/h, {args.penetration:g} % CAV, method {args.method}, "
+    print(f"scenario: {job.density:g} veh/h, {job.penetration:g} % CAV, method {job.method}, "
           f"{episode['simulated_s']:g} s simulated, {episode['n_vehicles']} vehicles collected")
     print(f"bare sumo      : {bare:8.2f} s")
     print(f"trustmarl      : {ours:8.2f} s")
-    print(f"ratio          : {ours / bare:8.2f}x (target <= 2.0x for human traffic)")
+    print(f"ratio          : {ours / bare:8.2f}x (target <= {target:g}x)")
+
+
+def main() -> None:
+    args = episode_parser(__doc__.splitlines()[0], method="human", penetration=0.0).parse_args()
+    job = job_from(args)
+    print_comparison(job, *compare_with_bare_sumo(job), target=2.0)
 
 
 if __name__ == "__main__":
