@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from trustmarl_cli import __version__
-from trustmarl_cli.run.executor import run_jobs
+from trustmarl_cli.run.executor import QUIET_WORKER_CONFIG, run_jobs
 from trustmarl_cli.sim.network import build_network
 from trustmarl_cli.spec.models import GeometrySpec, JobSpec, ScenarioSpec
 
@@ -55,6 +55,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=8, help="jobs in the matrix")
     parser.add_argument("--duration", type=float, default=1200.0, help="collection window of each job [s]")
     args = parser.parse_args()
+    import dask
     from distributed import LocalCluster
 
     jobs = tiny_jobs(args.jobs, args.duration)
@@ -63,12 +64,14 @@ def main() -> None:
         root = Path(tmp)
         one = timed("loky 1 worker", root, jobs, n_workers=1)
         two = timed("loky 2 workers", root, jobs, n_workers=2)
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          dashboard_address=None) as cluster:
-            dask = timed("dask 2 workers", root, jobs, n_workers=1, backend="dask",
-                         scheduler=cluster.scheduler_address)
+        # Workers started as docs/cluster.md recommends (QUIET_WORKER_CONFIG).
+        with dask.config.set(QUIET_WORKER_CONFIG), LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as cluster:
+            on_dask = timed("dask 2 workers", root, jobs, n_workers=1, backend="dask",
+                            scheduler=cluster.scheduler_address)
     print(f"speed-up 2 vs 1 loky workers : {one / two:.2f}x   (target >= 1.8x on 2 cores)")
-    print(f"dask overhead vs loky        : {100 * (dask / two - 1):+.1f} %   (target <= 10 %)")
+    print(f"dask overhead vs loky        : {100 * (on_dask / two - 1):+.1f} %   (target <= 10 %)")
 
 
 if __name__ == "__main__":

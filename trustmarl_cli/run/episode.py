@@ -160,7 +160,8 @@ class MergeWatch:
             slot = fleet.slot_of[veh_id]
             if lane_id == "merge_0":
                 recorder.record_accel_lane_entry(slot, time_s)
-            if lane_id.startswith(("merge_", "exit_", "down_")) and lane_id != "merge_0":
+            merged = lane_id != "merge_0" and lane_id.startswith(("merge_", "exit_", "down_"))
+            if merged:
                 position = session.positions([veh_id])[0] if lane_id.startswith("merge_") else np.nan
                 encounter = merge_encounter(session, veh_id, session.speeds([veh_id])[0])
                 follower_slot = fleet.slot_of.get(encounter.follower_id, -1)
@@ -169,7 +170,7 @@ class MergeWatch:
                 involved = [slot] if follower_slot < 0 else [slot, follower_slot]
                 recorder.record_ttc(np.array(involved), np.full(len(involved), encounter.ttc_s))
                 fleet.has_merged[slot] = True
-            elif lane_id or veh_id in fleet.slot_of:
+            else:  # still on the ramp or the acceleration lane, or teleporting (lane "")
                 still.append(veh_id)
         self.pending = still
 

@@ -50,6 +50,17 @@ CONNECT_TIMEOUT_S = 20.0  # how long to try reaching a Dask scheduler [s]
 WORKER_WAIT_S = 60.0  # how long to wait for the first Dask worker to join [s]
 
 
+# Dask settings for worker processes, applied when they start (env vars or dask.config before
+# `dask worker` / LocalCluster). A worker's event loop and sampling profiler wake every 10-20 ms
+# and take the GIL from the episode thread each time; measured on a 2-core machine, one tiny
+# episode took 3.8 s in a default worker, 3.4 s with these settings and 3.15 s in a plain process.
+QUIET_WORKER_CONFIG = {
+    "distributed.admin.tick.interval": "1s",  # event-loop health check (default 20 ms)
+    "distributed.worker.profile.enabled": False,  # statistical profiler (default: sample every 10 ms)
+    "distributed.admin.system-monitor.interval": "2s",  # CPU/memory sampling (default 500 ms)
+}
+
+
 class SchedulerError(TrustmarlError):
     """The Dask scheduler cannot be reached or its workers cannot run SUMO safely."""
 
