@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import os
 
-import pytest
-
 import fakes
+import pytest
 
 
 @pytest.fixture(scope="session")
@@ -17,11 +16,16 @@ def dask_cluster(tmp_path_factory):
     Dask's default `allowed-failures` (3) holds: a job that kills its worker is
     tried on 4 workers (the nannies restart them) before it fails.
     """
-    distributed = pytest.importorskip("distributed")
+    import dask
+    import distributed  # installed by `make test` (the dask extra): a missing install must fail, not skip
+
+    from trustmarl_cli.run.executor import QUIET_WORKER_CONFIG
+
     os.environ.setdefault(fakes.STATE_ENV, str(tmp_path_factory.mktemp("dask-state")))
-    cluster = distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
-    )
+    with dask.config.set(QUIET_WORKER_CONFIG):
+        cluster = distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+        )
     try:
         yield cluster
     finally:

@@ -7,10 +7,10 @@ loads a checkpoint. The MARL issue adds that check to plan/inputs.py
 
 from __future__ import annotations
 
+import fakes
 import pytest
 from typer.testing import CliRunner
 
-import fakes
 from trustmarl_cli import control
 from trustmarl_cli.cli import app
 from trustmarl_cli.errors import OutputError, SimulationError, SpecError

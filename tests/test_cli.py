@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import fakes
 import pytest
 from typer.testing import CliRunner
 
-import fakes
 from trustmarl_cli import control
 from trustmarl_cli.cli import app
 from trustmarl_cli.run import executor, store

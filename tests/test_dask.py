@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import pytest
+import distributed  # noqa: E402,F401  (the dask extra, installed by `make test`: fail loudly if missing)
+import fakes
 from typer.testing import CliRunner
 
-import fakes
 from trustmarl_cli import control
 from trustmarl_cli.cli import app
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import executor, store
 from trustmarl_cli.run.executor import run_jobs
-
-pytest.importorskip("distributed")
 
 
 def _jobs(seeds=(0, 1), densities=(300, 600)):

@@ -10,7 +10,6 @@ import hashlib
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-import pytest
 
 from trustmarl_cli.metrics.schema import TABLE_SCHEMAS
 from trustmarl_cli.run import store
@@ -61,6 +60,3 @@ def test_another_seed_gives_other_content(tmp_path):
     assert content_hash(tmp_path, a) != content_hash(tmp_path, b)
 
 
-@pytest.fixture(autouse=True)
-def _needs_sumo():
-    pytest.importorskip("libsumo")

@@ -10,11 +10,8 @@ apt dependencies.
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 from pathlib import Path
-
-import pytest
 
 DOCKERFILE = Path(__file__).resolve().parents[1] / "Dockerfile"
 
@@ -51,8 +48,8 @@ def dockerfile_apt_packages(text: str) -> set[str]:
 
 
 def sumo_artifacts() -> list[Path]:
-    sumo = pytest.importorskip("sumo")
-    libsumo = pytest.importorskip("libsumo")
+    import libsumo
+    import sumo
     bin_dir = Path(sumo.SUMO_HOME) / "bin"
     return [bin_dir / "sumo", bin_dir / "netconvert", *Path(libsumo.__file__).parent.glob("_libsumo*.so")]
 
@@ -80,7 +77,6 @@ def test_the_dockerfile_installs_the_libraries_the_issue_names():
     assert 'ENTRYPOINT ["trustmarl"]' in text
 
 
-@pytest.mark.skipif(shutil.which("ldd") is None, reason="needs ldd")
 def test_every_system_library_of_sumo_is_in_the_base_or_the_apt_list():
     apt = dockerfile_apt_packages(DOCKERFILE.read_text())
     artifacts = sumo_artifacts()

@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import pickle
 
+import fakes
 import pyarrow.parquet as pq
 
-import fakes
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import store
 from trustmarl_cli.run.executor import execute_job, run_jobs

@@ -9,9 +9,9 @@ import sys
 import time
 from pathlib import Path
 
+import fakes
 import pytest
 
-import fakes
 from trustmarl_cli.metrics.schema import TABLE_SCHEMAS
 from trustmarl_cli.run import executor, store
 from trustmarl_cli.run.executor import run_jobs

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
-
 from test_episode import _job
+
 from trustmarl_cli.control import available_methods
 from trustmarl_cli.run.episode import run_episode
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 
+import fakes
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import fakes
 from trustmarl_cli import control
 from trustmarl_cli.errors import UnknownMethodError
 from trustmarl_cli.plan import expand_matrix

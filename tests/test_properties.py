@@ -12,12 +12,12 @@ import math
 import tempfile
 from pathlib import Path
 
+import fakes
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-import fakes
 from trustmarl_cli import control
 from trustmarl_cli.cli import app
 from trustmarl_cli.errors import SpecError

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import matplotlib.image
 import pyarrow as pa
-
 from test_report import EPISODES_SCHEMA, _row, _write
+
 from trustmarl_cli.metrics.schema import TRUST_SCHEMA
 from trustmarl_cli.report import build_report, load_table
 from trustmarl_cli.report.figures import mean_trust

@@ -12,8 +12,8 @@ from pathlib import Path
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
-
 from fakes import fake_tables, make_job
+
 from trustmarl_cli.errors import OutputError
 from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
 from trustmarl_cli.run import store

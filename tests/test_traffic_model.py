@@ -8,7 +8,14 @@ from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.demand import plan_demand, poisson_arrivals
 from trustmarl_cli.traffic.drivers import CAV_STYLE, sample_traits
 from trustmarl_cli.traffic.human_driver import (
-    KEEP, LEFT, RIGHT, DriverParams, RoadState, human_decisions, yielding_accel, car_following,
+    KEEP,
+    LEFT,
+    RIGHT,
+    DriverParams,
+    RoadState,
+    car_following,
+    human_decisions,
+    yielding_accel,
 )
 from trustmarl_cli.traffic.neighbors import NO_VEHICLE, neighbors_in_lane
 

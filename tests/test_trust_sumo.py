@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_episode import _job, _single_style
 
 import trustmarl_cli.run.episode as episode_module
-from test_episode import _job, _single_style
 from trustmarl_cli.metrics.schema import TRUST_SCHEMA
 from trustmarl_cli.run.episode import run_episode
 from trustmarl_cli.trust.tracker import ROLES, TrustTracker

@@ -21,7 +21,7 @@ from trustmarl_cli.control import build_controller
 from trustmarl_cli.control.base import Controller, TrafficState
 from trustmarl_cli.errors import SimulationError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
-from trustmarl_cli.metrics.tables import EpisodeOutputs, Roster, build_tables
+from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.sim import outputs
 from trustmarl_cli.sim.network import LaneGeometry, build_network, read_lane_geometry, sumo_version

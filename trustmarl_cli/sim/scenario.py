@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from trustmarl_cli.sim.network import LaneGeometry
-from trustmarl_cli.traffic.demand import DemandPlan
 from trustmarl_cli.traffic import idm
+from trustmarl_cli.traffic.demand import DemandPlan
 
 VEHICLE_LENGTH_M = 5.0  # passenger car [m]
 EMERGENCY_DECEL = 9.0  # physical braking limit [m/s^2]

@@ -1,5 +1,6 @@
 """Validated experiment specifications (pydantic, frozen, extra="forbid")."""
 
+from trustmarl_cli.spec.load import load_matrix
 from trustmarl_cli.spec.models import (
     DriverPopulationSpec,
     DriverStyleSpec,
@@ -8,7 +9,6 @@ from trustmarl_cli.spec.models import (
     MatrixSpec,
     ScenarioSpec,
 )
-from trustmarl_cli.spec.load import load_matrix
 
 __all__ = [
     "DriverPopulationSpec",
