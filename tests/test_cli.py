@@ -46,7 +46,7 @@ def test_dry_run_prints_the_jobs_and_writes_nothing(workdir):
 @pytest.mark.parametrize(
     ("old", "new", "field"),
     [
-        ("penetrations: [0, 50]", "penetrations: [0, 130]", "penetrations.1"),
+        ("penetrations: [0, 50]", "penetrations: [0, 130]", "penetrations[1]"),
         ("seeds: [0, 1]", "seeds: []", "seeds"),
         ("name: tiny", "name: tiny\nbogus: 1", "bogus"),
         ("methods: [human, rule-based]", "methods: [human, foo]", "methods[1]"),

@@ -42,10 +42,10 @@ def test_the_issue_example_is_valid(tmp_path):
     [
         ("seeds: [0, 1]", "seeds: [0, 1]\nbogus: 1", "bogus"),
         ("{warmup_s: 300,", "{warmup_seconds: 300,", "scenario.warmup_seconds"),
-        ("densities: [300, 600, 900]", "densities: [300, fast, 900]", "densities.1"),
+        ("densities: [300, 600, 900]", "densities: [300, fast, 900]", "densities[1]"),
         ("name: quick", "name: [quick]", "name"),
-        ("penetrations: [0, 30, 70, 100]", "penetrations: [0, 130]", "penetrations.1"),
-        ("densities: [300, 600, 900]", "densities: [-5]", "densities.0"),
+        ("penetrations: [0, 30, 70, 100]", "penetrations: [0, 130]", "penetrations[1]"),
+        ("densities: [300, 600, 900]", "densities: [-5]", "densities[0]"),
         ("seeds: [0, 1]", "seeds: []", "seeds"),
     ],
 )

@@ -12,7 +12,11 @@ from trustmarl_cli.spec.models import MatrixSpec
 
 
 def _field_path(location: tuple) -> str:
-    return ".".join(str(part) for part in location) or "<root>"
+    """pydantic's error location as the user wrote it: `scenario.warmup_s`, `penetrations[0]`."""
+    path = ""
+    for part in location:
+        path += f"[{part}]" if isinstance(part, int) else (f".{part}" if path else str(part))
+    return path or "<root>"
 
 
 def load_matrix(path: Path) -> MatrixSpec:
