@@ -217,3 +217,25 @@ def test_rolling_weighted_mean_pools_neighbouring_intervals_by_weight():
     assert np.isnan(rolling_weighted_mean(np.array([np.nan]), np.array([1.0]), 3)[0])
     short = rolling_weighted_mean(np.array([0.2, 0.4]), np.array([1.0, 1.0]), 5)  # window longer than the series
     np.testing.assert_allclose(short, [0.3, 0.3])
+
+
+def test_reductions_vs_baseline_pair_runs_by_penetration_and_seed():
+    import pandas as pd
+
+    from trustmarl_cli.report.stats import reductions_vs_baseline
+
+    rows = []
+    for method, collision in (("rule-based", [10.0, 20.0]), ("trust-sensitive-hv", [5.0, 15.0])):
+        for seed, value in enumerate(collision):
+            rows.append(dict(method=method, penetration=70.0, density=900.0, seed=seed,
+                             collision_rate_pct=value, mean_travel_time_s=100.0, mean_abs_jerk_mps3=0.0))
+    rows.append(dict(method="rule-based", penetration=0.0, density=900.0, seed=0,  # 0 % is left out
+                     collision_rate_pct=99.0, mean_travel_time_s=1.0, mean_abs_jerk_mps3=1.0))
+    table = reductions_vs_baseline(pd.DataFrame(rows), density=900.0)
+    row = table.set_index("method").loc["trust-sensitive-hv"]
+    assert row["n_pairs"] == 2
+    # pairs: 100 (10 - 5) / 10 = 50 and 100 (20 - 15) / 20 = 25
+    assert row["collision_rate_pct_reduction_pct"] == pytest.approx(37.5)
+    assert row["mean_travel_time_s_reduction_pct"] == pytest.approx(0.0)
+    assert math.isnan(row["mean_abs_jerk_mps3_reduction_pct"])  # baseline 0: no ratio
+    assert "rule-based" not in set(table["method"])

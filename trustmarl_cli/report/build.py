@@ -29,10 +29,12 @@ from trustmarl_cli.report.figures import (
 )
 from trustmarl_cli.report.load import load_table
 from trustmarl_cli.report.stats import (
+    BASELINE_METHOD,
     CI_LEVEL,
     METRICS,
     complete_cells,
     pooled_zero_penetration,
+    reductions_vs_baseline,
     summarize_cells,
     zero_penetration_differs,
 )
@@ -104,6 +106,7 @@ def build_report(
         "",
         *_flow_section(flows, flow_cell, flow_density, flow_penetration),
         *_trust_section(trust, has_trust),
+        *_reduction_section(episodes, densities, level),
         f"## Every cell (mean ± {level * 100:g} % CI half-width over seeds)",
         "",
         *cells_markdown(cells),
@@ -213,6 +216,34 @@ def _zero_note(penetrations: list[float], differs: bool) -> str:
         "instead of identical per-method points (its interval pools all seeds run at 0 %); dotted lines join it "
         "to each method's first CAV penetration. The table below still lists every method's 0 % cell."
     )
+
+
+def _reduction_section(episodes: pd.DataFrame, densities: list[float], level: float) -> list[str]:
+    """Table 3 style: each method against the rule-based baseline at the highest density."""
+    title = ["## Reductions relative to the rule-based baseline (Table 3 style)", ""]
+    if BASELINE_METHOD not in set(episodes["method"]) or not densities:
+        return [*title, f"The `{BASELINE_METHOD}` baseline is not in these results, so there is no reduction table.",
+                ""]
+    density = max(densities)
+    table = reductions_vs_baseline(episodes, density=density, level=level)
+    if table.empty or not table["n_pairs"].any():
+        return [*title, f"No method shares a CAV penetration and seed with `{BASELINE_METHOD}` at "
+                        f"{density:g} veh/h.", ""]
+    labels = list(METRICS.values())
+    lines = [
+        *title,
+        f"At {density:g} veh/h (the highest density here), over every CAV penetration above 0 % and seed that "
+        f"both the method and `{BASELINE_METHOD}` ran: 100 × (baseline − method) / baseline per pair, then the "
+        f"mean ± {level * 100:g} % CI half-width over pairs. Positive values mean the method does better.",
+        "",
+        "| Method | Pairs | " + " | ".join(f"{label.split(' (')[0]} red. (%)" for label in labels) + " |",
+        "|---|---|" + "---|" * len(labels),
+    ]
+    for row in table.itertuples(index=False):
+        values = row._asdict()
+        cells = [_mean_pm(values[f"{m}_reduction_pct"], values[f"{m}_ci_half_width"]) for m in METRICS]
+        lines.append(f"| {row.method} | {row.n_pairs} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def _trust_section(trust: pd.DataFrame | None, has_trust: bool) -> list[str]:

@@ -194,3 +194,38 @@ def rolling_weighted_mean(values, weights, window: int) -> np.ndarray:
     total = centred_sum(weights)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(total > 0, weighted / total, np.nan)
+
+
+BASELINE_METHOD = "rule-based"
+"""Table 3's reference: reductions are relative to the rule-based baseline [56]."""
+
+
+def reductions_vs_baseline(
+    episodes: pd.DataFrame, *, density: float, baseline: str = BASELINE_METHOD,
+    metrics: Sequence[str] = tuple(METRICS), level: float = CI_LEVEL,
+) -> pd.DataFrame:
+    """Table 3 style: per method, % reduction of each metric relative to `baseline` at `density`.
+
+    Runs are paired: for every CAV penetration > 0 and seed where both the
+    method and the baseline ran, reduction = 100 (baseline - method) / baseline
+    (positive: the method is better); the table gives the mean over those
+    pairs and its CI half-width. The common random numbers of the demand plan
+    make the pairs share arrivals and drivers. A pair whose baseline value is 0
+    or NaN has no reduction (it would divide by zero).
+    """
+    columns = ["method", "n_pairs"] + [f"{m}_{s}" for m in metrics for s in ("reduction_pct", "ci_half_width")]
+    at_density = episodes[(episodes["density"] == density) & (episodes["penetration"] > 0)]
+    keys = ["penetration", "seed"]
+    per_seed = at_density.groupby(["method", *keys], as_index=False)[list(metrics)].mean()
+    base = per_seed[per_seed["method"] == baseline].drop(columns="method")
+    rows = []
+    for method, mine in per_seed[per_seed["method"] != baseline].groupby("method", sort=True):
+        paired = mine.merge(base, on=keys, suffixes=("", "_base"))
+        row = {"method": method, "n_pairs": len(paired)}
+        for metric in metrics:
+            reference = paired[f"{metric}_base"].where(paired[f"{metric}_base"] != 0)
+            reduction = (100.0 * (reference - paired[metric]) / reference).dropna()
+            row[f"{metric}_reduction_pct"] = float(reduction.mean()) if len(reduction) else math.nan
+            row[f"{metric}_ci_half_width"] = ci_half_width(reduction, level)
+        rows.append(row)
+    return pd.DataFrame(rows, columns=columns)
