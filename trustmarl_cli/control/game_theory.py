@@ -122,11 +122,15 @@ def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: G
 
 
 def _gap_creation(state: TrafficState, follower: np.ndarray, ego: np.ndarray, max_decel: float) -> np.ndarray:
-    """Follow the ego as a virtual leader (nominal IDM), braking at most `max_decel` [m/s^2] (CAV_MAX_DECEL)."""
+    """Follow the ego as a virtual leader (nominal IDM), braking at most `max_decel` [m/s^2] (CAV_MAX_DECEL).
+
+    NaN where the real leader asks for more braking than the ego does: then SUMO's IDM, updated every
+    step, stays in charge instead of a value held for a whole decision interval (and never capped).
+    """
     road = state.road
     gap = np.maximum(road.x[ego] - road.length[ego] - road.x[follower], idm.MIN_SPACING)
-    virtual = nominal_idm(road.speed[follower], gap, road.speed[ego])
-    return np.maximum(np.minimum(state.human.car_following_accel[follower], virtual), -max_decel)
+    virtual = np.maximum(nominal_idm(road.speed[follower], gap, road.speed[ego]), -max_decel)
+    return np.where(virtual < state.human.car_following_accel[follower], virtual, np.nan)
 
 
 def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decision: GameDecision,
@@ -139,7 +143,9 @@ def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decisi
     road = state.road
     f, e, response = games.follower[mine], games.ego[mine], decision.follower_response[mine]
     want = np.full(f.size, np.nan)
-    want[response == KEEP] = np.clip(state.human.car_following_accel[f[response == KEEP]], -max_decel, 0.0)
+    # KEEP holds the speed: it only suppresses acceleration; braking for the real leader stays SUMO's.
+    keeps = response == KEEP
+    want[keeps] = np.where(state.human.car_following_accel[f[keeps]] > 0.0, 0.0, np.nan)
     slows = (response == DECELERATE) | (response == CHANGE_LANE)
     want[slows] = _gap_creation(state, f[slows], e[slows], max_decel)
     moves = response == CHANGE_LANE

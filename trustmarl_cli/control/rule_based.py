@@ -34,7 +34,9 @@ from trustmarl_cli.traffic.human_driver import (
 )
 
 CONTROL_ZONE_M = 300.0  # length of the control zone upstream of the acceleration lane [m]
-MAX_COOPERATIVE_DECEL = 3.0  # strongest braking a CAV accepts to open a gap [m/s^2]
+# At most b (Table 2), what SUMO's followers assume a leader may brake: a 1 s command of 3 m/s^2
+# gave 17 rear-end collisions in a 5 h episode at 900 veh/h and 100 % CAVs.
+MAX_COOPERATIVE_DECEL = idm.COMFORT_DECEL  # strongest braking a CAV accepts to open a gap [m/s^2]
 NEVER = np.inf  # zone-entry time of a vehicle not (yet) in the zone [s]
 
 
@@ -94,11 +96,10 @@ class RuleBasedController:
             desired_speed=params.desired_speed, time_headway=params.time_headway, max_accel=params.max_accel,
         )
         follows_virtual = zone & has_pred & (pred != state.human.own.leader)
-        accel = np.where(
-            follows_virtual,
-            np.minimum(state.human.car_following_accel, np.maximum(virtual_accel, -MAX_COOPERATIVE_DECEL)),
-            np.nan,
-        )
+        cooperative_accel = np.maximum(virtual_accel, -MAX_COOPERATIVE_DECEL)
+        # Command only where the virtual leader binds; elsewhere SUMO's IDM follows the real leader.
+        binding = follows_virtual & (cooperative_accel < state.human.car_following_accel)
+        accel = np.where(binding, cooperative_accel, np.nan)
 
         lateral = state.human.lateral.copy()
         can_merge = lane_change_allowed(road, LEFT) & (road.lane == ACCEL_LANE)

@@ -150,5 +150,7 @@ class TrustSensitiveController:
         i, j, t = i[trusted], j[trusted], t[trusted]
         gap = np.maximum(road.x[j] - road.length[j] - road.x[i], idm.MIN_SPACING)
         virtual = nominal_idm(road.speed[i], gap, road.speed[j])
-        yield_accel = np.maximum(np.minimum(state.human.car_following_accel[i], virtual), -yield_decel_cap(t))
-        accel[i] = np.fmin(accel[i], yield_accel)
+        yield_accel = np.maximum(virtual, -yield_decel_cap(t))
+        # Only where the merger binds: braking for the real leader stays SUMO's, uncapped and every step.
+        binding = yield_accel < state.human.car_following_accel[i]
+        accel[i[binding]] = np.fmin(accel[i[binding]], yield_accel[binding])

@@ -24,7 +24,9 @@ LEFT_LANE = 2
 KEEP, LEFT, RIGHT = 0, 1, -1  # lateral decisions
 YIELD_HORIZON_M = 100.0  # a merger farther ahead than this is not yet an interaction [m]
 MERGER_APPROACH_M = 50.0  # ramp vehicles this close to the acceleration lane count as mergers [m]
-YIELD_MAX_DECEL = 2.0  # yielding drivers brake at most this hard to open a gap [m/s^2]
+# Yielding brakes at most b: SUMO's followers keep gaps assuming their leader brakes no harder than its
+# decel (b), and a 1 s command harder than that produced rear-end collisions.
+YIELD_MAX_DECEL = idm.COMFORT_DECEL  # yielding drivers brake at most this hard to open a gap [m/s^2]
 GAP_CLOSING_HEADWAY = 0.6  # time headway an aggressive driver adopts to deny a merger the gap [s]
 GAP_CLOSING_HORIZON_M = 40.0  # aggressive drivers close gaps to mergers at most this far ahead [m]
 ENCOUNTER_BEHIND_M = 10.0  # a merger this far behind a right-lane driver still competes for its gap [m]
@@ -143,11 +145,14 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, 
     safe_target = np.maximum(target, 0)
     virtual_gap = road.x[safe_target] - road.length[safe_target] - road.x
     virtual = _idm(params, None, road.speed, np.maximum(virtual_gap, idm.MIN_SPACING), road.speed[safe_target])
-    yield_accel = np.minimum(cf_accel, np.maximum(virtual, -YIELD_MAX_DECEL))
+    yield_accel = np.maximum(virtual, -YIELD_MAX_DECEL)
+    # Command only where the merger asks for less than the real leader does; elsewhere SUMO's own
+    # IDM, updated every step, beats a value held for a whole decision interval.
+    binding = yields & (yield_accel < cf_accel)
 
     closes = near_merge & params.closes_gaps & (ahead >= 0) & (offset_ahead <= GAP_CLOSING_HORIZON_M) & ~yields
     accel = np.full(n, np.nan)
-    accel[yields] = yield_accel[yields]
+    accel[binding] = yield_accel[binding]
     if closes.any():
         who = np.flatnonzero(closes)
         tight = _idm(params, who, road.speed[who], own.leader_gap[who], _leader_speed(road, own.leader)[who],
