@@ -102,7 +102,8 @@ def _draw_method(ax, rows: pd.DataFrame, metric: str, method: str, color, shared
     mean = rows[f"{metric}_mean"].to_numpy(dtype=float)
     half = rows[f"{metric}_ci_half_width"].to_numpy(dtype=float)
     ax.plot(x, mean, marker="o", color=color, label=method)
-    ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.2, linewidth=0)
+    # All three metrics are non-negative: the band is clipped at 0 (the table keeps the plain ± value).
+    ax.fill_between(x, np.maximum(mean - half, 0.0), mean + half, color=color, alpha=0.2, linewidth=0)
     gaps = x[~np.isfinite(mean)]
     if gaps.size:  # a missing cell is shown, not just left out: a cross on the x axis
         ax.plot(gaps, np.full(gaps.size, 0.03), linestyle="none", marker="x", markersize=8, color=color,
@@ -122,7 +123,9 @@ def _draw_shared_zero(ax, zero: pd.DataFrame, metric: str) -> None:
     if zero.empty or math.isnan(float(zero[f"{metric}_mean"].iloc[0])):
         return
     half = float(zero[f"{metric}_ci_half_width"].iloc[0])
-    ax.errorbar([0.0], [float(zero[f"{metric}_mean"].iloc[0])], yerr=None if math.isnan(half) else [half],
+    mean = float(zero[f"{metric}_mean"].iloc[0])
+    below = min(half, mean)  # clipped at 0 like the bands
+    ax.errorbar([0.0], [mean], yerr=None if math.isnan(half) else [[below], [half]],
                 fmt="D", color="black", capsize=4, markersize=7, zorder=5, label=SHARED_ZERO_LABEL)
 
 
