@@ -43,21 +43,7 @@ def test_dry_run_prints_the_jobs_and_writes_nothing(workdir):
     assert _files(workdir) == [workdir.joinpath("matrix.yaml").relative_to(workdir)]
 
 
-@pytest.mark.parametrize(
-    ("old", "new", "field"),
-    [
-        ("penetrations: [0, 50]", "penetrations: [0, 130]", "penetrations[1]"),
-        ("seeds: [0, 1]", "seeds: []", "seeds"),
-        ("name: tiny", "name: tiny\nbogus: 1", "bogus"),
-        ("methods: [human, rule-based]", "methods: [human, foo]", "methods[1]"),
-    ],
-)
-def test_a_bad_matrix_exits_non_zero_naming_the_field_and_writes_nothing(workdir, old, new, field):
-    (workdir / "matrix.yaml").write_text(MATRIX.replace(old, new))
-    result = CliRunner().invoke(app, ["run", "matrix.yaml"])
-    assert result.exit_code == 2
-    assert field in result.stderr and "matrix.yaml" in result.stderr
-    assert not (workdir / "results").exists()
+# A bad matrix through the CLI (one line naming the field, exit 2, nothing written): tests/test_bad_input.py.
 
 
 def test_an_unwritable_output_dir_is_named(workdir):

@@ -264,8 +264,7 @@ def simulate(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Veh
         if arrived:
             fleet.remove(arrived)
             watch.forget(set(arrived))
-            tracker.departed(np.fromiter(map(fleet.slot_of.__getitem__, arrived), dtype=np.int64,
-                                         count=len(arrived)))
+            tracker.departed(fleet.slots_of(arrived))
         accel_now = session.accelerations(fleet.active_ids)
         if fleet.active_ids:
             recorder.record_accelerations(fleet.active_slots, accel_now)

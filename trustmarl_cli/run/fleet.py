@@ -40,8 +40,11 @@ class Fleet:
     def size(self) -> int:
         return self.plan.size
 
+    def slots_of(self, ids: tuple[str, ...]) -> np.ndarray:
+        return np.fromiter(map(self.slot_of.__getitem__, ids), dtype=np.int64, count=len(ids))
+
     def add(self, ids: tuple[str, ...], time_s: float) -> None:
-        slots = np.fromiter(map(self.slot_of.__getitem__, ids), dtype=np.int64, count=len(ids))
+        slots = self.slots_of(ids)
         self.depart_s[slots] = time_s
         self.active_ids = self.active_ids + list(ids)
         self.active_slots = np.concatenate([self.active_slots, slots])
