@@ -39,7 +39,15 @@ from trustmarl_cli.game import (
 )
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm, mobil
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE, lane_change_allowed
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT,
+    LEFT_LANE,
+    RIGHT,
+    RIGHT_LANE,
+    lane_change_allowed,
+    leader_speed,
+)
 from trustmarl_cli.traffic.neighbors import LaneNeighbors
 from trustmarl_cli.trust.params import TrustParams
 
@@ -66,11 +74,6 @@ class LaneChangeGames:
         return self.follower >= 0
 
 
-def nominal_idm(speed, gap, leader_speed, time_headway=idm.TIME_HEADWAY):
-    """IDM with the Table 2 parameters: how a CAV predicts any vehicle, never from its true traits [m/s^2]."""
-    return idm.idm_acceleration(speed, gap, leader_speed, time_headway=time_headway)
-
-
 def find_lane_change_games(state: TrafficState, cav_index: np.ndarray) -> LaneChangeGames | None:
     """Egos (CAVs to merge, or CAVs MOBIL wants to move) and their target-lane followers; None if no ego."""
     road, n = state.road, state.road.x.size
@@ -94,9 +97,9 @@ def find_lane_change_games(state: TrafficState, cav_index: np.ndarray) -> LaneCh
         follower_speed_mps=np.where(near, speed[fs], speed[ego]),
         rear_gap_m=np.where(near, target.follower_gap[ego], np.inf),
         target_front_gap_m=target.leader_gap[ego],
-        target_leader_speed_mps=np.where(tl >= 0, speed[np.maximum(tl, 0)], 0.0),
+        target_leader_speed_mps=leader_speed(road, tl),
         current_front_gap_m=own.leader_gap[ego],
-        current_leader_speed_mps=np.where(cl >= 0, speed[np.maximum(cl, 0)], 0.0),
+        current_leader_speed_mps=leader_speed(road, cl),
         mandatory=merging[ego],
         distance_to_lane_end_m=np.where(merging[ego], road.accel_lane_end_x - road.x[ego], np.inf),
         follower_can_change=near,  # on the two-lane mainline the follower always has the other lane
@@ -109,7 +112,7 @@ def change_is_safe(state: TrafficState, games: LaneChangeGames) -> np.ndarray:
     road, ego, target = state.road, games.ego, games.target
     f = target.follower[ego]
     fs = np.maximum(f, 0)
-    new_follower = nominal_idm(road.speed[fs], target.follower_gap[ego], road.speed[ego])
+    new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[ego], road.speed[ego])
     rear_ok = (f < 0) | ((target.follower_gap[ego] > idm.MIN_GAP) & mobil.is_safe(new_follower))
     return rear_ok & (target.leader_gap[ego] > idm.MIN_GAP)
 
@@ -129,7 +132,7 @@ def _gap_creation(state: TrafficState, follower: np.ndarray, ego: np.ndarray, ma
     """
     road = state.road
     gap = np.maximum(road.x[ego] - road.length[ego] - road.x[follower], idm.MIN_SPACING)
-    virtual = np.maximum(nominal_idm(road.speed[follower], gap, road.speed[ego]), -max_decel)
+    virtual = np.maximum(idm.idm_acceleration(road.speed[follower], gap, road.speed[ego]), -max_decel)
     return np.where(virtual < state.human.car_following_accel[follower], virtual, np.nan)
 
 
@@ -154,7 +157,7 @@ def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decisi
         aside = road.index.neighbors(_lanes_with(road.lane, f[moves], road.lane[f[moves]] + away))
         fm = f[moves]
         nf = np.maximum(aside.follower[fm], 0)
-        new_follower = nominal_idm(road.speed[nf], aside.follower_gap[fm], road.speed[fm])
+        new_follower = idm.idm_acceleration(road.speed[nf], aside.follower_gap[fm], road.speed[fm])
         safe = (aside.leader_gap[fm] > idm.MIN_GAP) & (aside.follower_gap[fm] > idm.MIN_GAP) & (
             (aside.follower[fm] < 0) | mobil.is_safe(new_follower))
         safe &= np.isin(road.lane[fm] + away, (RIGHT_LANE, LEFT_LANE)) & (lateral[fm] == 0)

@@ -29,7 +29,6 @@ from trustmarl_cli.control.game_theory import (
     apply_follower_responses,
     find_lane_change_games,
     game_counts,
-    nominal_idm,
 )
 from trustmarl_cli.game import solve_lane_change_games
 from trustmarl_cli.spec import ScenarioSpec
@@ -38,6 +37,7 @@ from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
     RIGHT_LANE,
     YIELD_HORIZON_M,
+    leader_speed,
     mergers,
     with_lane_end_obstacle,
 )
@@ -114,10 +114,9 @@ class TrustSensitiveController:
         i, j, headway = i[distrusted], j[distrusted], headway[distrusted]
         if not i.size:
             return
-        gap, speed_ahead = with_lane_end_obstacle(road, own.leader_gap, np.where(
-            own.leader >= 0, road.speed[np.maximum(own.leader, 0)], 0.0))
+        gap, speed_ahead = with_lane_end_obstacle(road, own.leader_gap, leader_speed(road, own.leader))
         # built up gently: SUMO's safe speed (speedMode 31) still brakes harder where safety asks for it
-        wary = np.maximum(nominal_idm(road.speed[i], gap[i], speed_ahead[i], time_headway=headway),
+        wary = np.maximum(idm.idm_acceleration(road.speed[i], gap[i], speed_ahead[i], time_headway=headway),
                           -CAV_MAX_DECEL)
         changes = wary < state.human.car_following_accel[i] - OVERRIDE_MARGIN
         accel[i[changes]] = wary[changes]
@@ -149,7 +148,7 @@ class TrustSensitiveController:
         trusted = t >= trust.tau
         i, j, t = i[trusted], j[trusted], t[trusted]
         gap = np.maximum(road.x[j] - road.length[j] - road.x[i], idm.MIN_SPACING)
-        virtual = nominal_idm(road.speed[i], gap, road.speed[j])
+        virtual = idm.idm_acceleration(road.speed[i], gap, road.speed[j])
         yield_accel = np.maximum(virtual, -yield_decel_cap(t))
         # Only where the merger binds: braking for the real leader stays SUMO's, uncapped and every step.
         binding = yield_accel < state.human.car_following_accel[i]

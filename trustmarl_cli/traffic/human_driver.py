@@ -87,7 +87,8 @@ def _idm(params: DriverParams, who, speed, gap, leader_speed, time_headway=None)
     )
 
 
-def _leader_speed(road: RoadState, leader: np.ndarray) -> np.ndarray:
+def leader_speed(road: RoadState, leader: np.ndarray) -> np.ndarray:
+    """Speed of each vehicle's leader [m/s]; 0 where there is none (its gap is then +inf)."""
     return np.where(leader >= 0, road.speed[leader], 0.0)
 
 
@@ -101,8 +102,8 @@ def with_lane_end_obstacle(road: RoadState, gap, leader_speed):
 
 def car_following(road: RoadState, params: DriverParams, own: LaneNeighbors) -> np.ndarray:
     """IDM acceleration of every vehicle towards its leader or the lane-end obstacle (Eqs 1-2)."""
-    gap, leader_speed = with_lane_end_obstacle(road, own.leader_gap, _leader_speed(road, own.leader))
-    return _idm(params, None, road.speed, gap, leader_speed)
+    gap, ahead_speed = with_lane_end_obstacle(road, own.leader_gap, leader_speed(road, own.leader))
+    return _idm(params, None, road.speed, gap, ahead_speed)
 
 
 def mergers(road: RoadState) -> np.ndarray:
@@ -155,7 +156,7 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, 
     accel[binding] = yield_accel[binding]
     if closes.any():
         who = np.flatnonzero(closes)
-        tight = _idm(params, who, road.speed[who], own.leader_gap[who], _leader_speed(road, own.leader)[who],
+        tight = _idm(params, who, road.speed[who], own.leader_gap[who], leader_speed(road, own.leader)[who],
                      time_headway=GAP_CLOSING_HEADWAY)
         accel[who] = np.minimum(params.max_accel[who], tight)
     return accel, yields, closes, encounter
@@ -189,7 +190,7 @@ def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_
     """MOBIL decision of every vehicle (Eqs 3-4); cf_accel is its current-lane acceleration."""
     direction = lane_change_direction(road)
     target = road.index.neighbors(road.lane + direction)
-    ego_after = _idm(params, None, road.speed, target.leader_gap, _leader_speed(road, target.leader))
+    ego_after = _idm(params, None, road.speed, target.leader_gap, leader_speed(road, target.leader))
 
     has_new = target.follower >= 0
     new_now = np.where(has_new, cf_accel[np.maximum(target.follower, 0)], 0.0)
@@ -199,7 +200,7 @@ def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_
     of = np.maximum(own.follower, 0)
     old_gap_after = np.where(own.leader >= 0, own.leader_gap + road.length + own.follower_gap, np.inf)
     old_now = np.where(has_old, cf_accel[of], 0.0)
-    old_after = np.where(has_old, _idm(params, of, road.speed[of], old_gap_after, _leader_speed(road, own.leader)), 0.0)
+    old_after = np.where(has_old, _idm(params, of, road.speed[of], old_gap_after, leader_speed(road, own.leader)), 0.0)
 
     gain = mobil.incentive(ego_after - cf_accel, new_after - new_now, old_after - old_now,
                            politeness=params.politeness)

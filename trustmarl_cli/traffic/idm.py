@@ -28,7 +28,8 @@ def idm_acceleration(speed, gap, leader_speed, *, desired_speed=DESIRED_SPEED, t
     """Eq 1: a [1 - (v/v_d)^delta - (s*/s)^2] [m/s^2].
 
     `gap` is bumper to bumper [m]; an infinite gap means no leader (free road),
-    for which s*/s is 0.
+    for which s*/s is 0. With the defaults this is the nominal Table 2 driver:
+    how a CAV predicts any vehicle, never from its true traits.
     """
     speed = np.asarray(speed, dtype=float)
     free_term = (speed / desired_speed) ** delta

@@ -24,7 +24,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from trustmarl_cli.traffic import idm
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, HumanDecisions, RoadState, with_lane_end_obstacle
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT,
+    HumanDecisions,
+    RoadState,
+    leader_speed,
+    with_lane_end_obstacle,
+)
 from trustmarl_cli.traffic.neighbors import LaneNeighbors
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import (
@@ -95,11 +102,6 @@ class IntervalTotals:
             setattr(self, name, np.zeros(self.n, dtype=np.int64))
         self.lambda_sum = np.zeros(self.n)
         self.reward_sum = np.zeros(self.n)
-
-
-def _nominal_idm(speed, gap, leader_speed):
-    """IDM with the Table 2 parameters: an observer's model of any driver, never its own traits [m/s^2]."""
-    return idm.idm_acceleration(speed, gap, leader_speed)
 
 
 class TrustTracker:
@@ -192,8 +194,8 @@ class TrustTracker:
         # Does the leader have a reason to brake? Its own leader or the lane end (nominal IDM), its
         # own leader braking, or a merger beside or ahead of it.
         gap_j, speed_ahead_j = with_lane_end_obstacle(
-            road, own.leader_gap, np.where(own.leader >= 0, road.speed[np.maximum(own.leader, 0)], 0.0))
-        asked = -_nominal_idm(road.speed, gap_j, speed_ahead_j)
+            road, own.leader_gap, leader_speed(road, own.leader))
+        asked = -idm.idm_acceleration(road.speed, gap_j, speed_ahead_j)
         ahead_brakes = np.where(own.leader >= 0, -accel[np.maximum(own.leader, 0)], 0.0)
         reason_level = self.defaults.reason_fraction * p.leader_brake_threshold_mps2
         with np.errstate(invalid="ignore"):
@@ -203,7 +205,7 @@ class TrustTracker:
             self._prev_leader[slots[li]] != slots[lj])
         # A cut-in is cooperative when it leaves i about its desired gap: i's nominal IDM behind j
         # brakes at most cut_in_fraction of b. A tighter cut-in takes the gap at i's expense.
-        after_cut_in = _nominal_idm(road.speed[li], own.leader_gap[li], road.speed[lj])
+        after_cut_in = idm.idm_acceleration(road.speed[li], own.leader_gap[li], road.speed[lj])
         courteous = after_cut_in >= -self.defaults.cut_in_fraction * p.leader_brake_threshold_mps2
         leader_event = braked | cut_in
         delta_lead = np.where(braked & ~reason[lj], 0.0, 1.0)
