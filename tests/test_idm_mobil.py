@@ -45,11 +45,14 @@ def test_mobil_incentive_by_hand():
     assert mobil.incentive(1.0, -0.5, 0.25, politeness=0.2) == pytest.approx(0.95)
 
 
-def _decision(**overrides):
+def _decision(politeness=0.2, **overrides):
     values = dict(ego_accel_now=-0.5, ego_accel_after=0.5, new_follower_now=0.0, new_follower_after=-0.2,
                   old_follower_now=0.0, old_follower_after=0.1)
     values.update(overrides)
-    return bool(mobil.wants_change(**values))
+    gain = mobil.incentive(values["ego_accel_after"] - values["ego_accel_now"],
+                           values["new_follower_after"] - values["new_follower_now"],
+                           values["old_follower_after"] - values["old_follower_now"], politeness=politeness)
+    return bool(mobil.wants_change(gain, values["new_follower_after"]))
 
 
 def test_mobil_changes_when_gain_beats_threshold_and_change_is_safe():
@@ -76,9 +79,5 @@ def test_mobil_safety_criterion_blocks_changes_that_make_the_follower_brake_hard
 
 
 def test_mobil_is_vectorized():
-    result = mobil.wants_change(
-        ego_accel_now=np.array([-0.5, 0.0]), ego_accel_after=np.array([0.5, 0.1]),
-        new_follower_now=np.zeros(2), new_follower_after=np.zeros(2),
-        old_follower_now=np.zeros(2), old_follower_after=np.zeros(2),
-    )
-    assert result.tolist() == [True, False]
+    gain = mobil.incentive(np.array([1.0, 0.1]), np.zeros(2), np.zeros(2))
+    assert mobil.wants_change(gain, np.zeros(2)).tolist() == [True, False]

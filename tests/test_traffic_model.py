@@ -17,7 +17,7 @@ from trustmarl_cli.traffic.human_driver import (
     human_decisions,
     yielding_accel,
 )
-from trustmarl_cli.traffic.neighbors import NO_VEHICLE, neighbors_in_lane
+from trustmarl_cli.traffic.neighbors import NO_VEHICLE, LaneIndex
 
 MERGE_START, ACCEL_END = 1000.0, 1250.0
 
@@ -37,11 +37,12 @@ def _params(n, yield_from=np.nan, closes=False, politeness=0.2):
 def test_neighbors_in_own_and_adjacent_lane():
     lane = np.array([1, 1, 2, 1])
     x = np.array([100.0, 50.0, 80.0, 150.0])
-    own = neighbors_in_lane(lane, x, np.full(4, 5.0), lane)
+    index = LaneIndex.build(lane, x, np.full(4, 5.0))
+    own = index.neighbors(lane)
     assert own.leader.tolist() == [3, 0, NO_VEHICLE, NO_VEHICLE]
     assert own.follower.tolist() == [1, NO_VEHICLE, NO_VEHICLE, 0]
     assert own.leader_gap[0] == pytest.approx(150.0 - 5.0 - 100.0)
-    left = neighbors_in_lane(lane, x, np.full(4, 5.0), np.array([2, 2, 1, 2]))
+    left = index.neighbors(np.array([2, 2, 1, 2]))
     assert left.leader.tolist() == [NO_VEHICLE, 2, 0, NO_VEHICLE]
     assert left.follower.tolist() == [2, NO_VEHICLE, 1, 2]
     assert left.follower_gap[0] == pytest.approx(100.0 - 5.0 - 80.0)

@@ -42,10 +42,6 @@ class Actions:
     n_games: int = 0  # lane-change games played at this step (Section 4.3)
     n_cooperative_games: int = 0  # of those, cooperative ones (Eqs 20-21)
 
-    @staticmethod
-    def defer(n: int) -> Actions:
-        return Actions(accel=np.full(n, np.nan), lateral=np.zeros(n, dtype=np.int8))
-
 
 class Controller(Protocol):
     """A method: reset once per episode, then asked for actions at every decision step."""

@@ -55,18 +55,11 @@ class SumoSession:
     def step(self) -> None:
         self._step(0.0)
 
-    def time(self) -> float:
-        return self._sumo.simulation.getTime()
-
     def departed(self) -> tuple[str, ...]:
         return self._sumo.simulation.getDepartedIDList()
 
     def arrived(self) -> tuple[str, ...]:
         return self._sumo.simulation.getArrivedIDList()
-
-    def collisions_this_step(self) -> list[tuple[str, str, str]]:
-        """(collider, victim, lane) of every collision in the last step."""
-        return [(c.collider, c.victim, c.lane) for c in self._sumo.simulation.getCollisions()]
 
     # --- reading state ---------------------------------------------------------
     def accelerations(self, ids: Sequence[str]) -> np.ndarray:

@@ -205,7 +205,7 @@ def mobil_lateral(road: RoadState, params: DriverParams, own: LaneNeighbors, cf_
     gain = mobil.incentive(ego_after - cf_accel, new_after - new_now, old_after - old_now,
                            politeness=params.politeness)
     room = (target.leader_gap > 0) & (target.follower_gap > 0)
-    wants = (direction != KEEP) & room & (gain > mobil.CHANGE_THRESHOLD) & mobil.is_safe(new_after)
+    wants = (direction != KEEP) & room & mobil.wants_change(gain, new_after)
     return np.where(_one_per_platoon(wants, gain, own), direction, KEEP).astype(np.int8)
 
 

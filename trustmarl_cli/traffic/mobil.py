@@ -23,17 +23,10 @@ def is_safe(new_follower_accel_after, *, safe_decel=SAFE_DECEL):
     return new_follower_accel_after > -safe_decel
 
 
-def wants_change(*, ego_accel_now, ego_accel_after, new_follower_now, new_follower_after,
-                 old_follower_now, old_follower_after, politeness=POLITENESS,
-                 threshold=CHANGE_THRESHOLD, safe_decel=SAFE_DECEL):
-    """Both MOBIL criteria at once (Eqs 3 and 4); arrays broadcast.
+def wants_change(gain, new_follower_accel_after, *, threshold=CHANGE_THRESHOLD, safe_decel=SAFE_DECEL):
+    """Both MOBIL criteria (Eqs 3 and 4): the incentive `gain` (from `incentive`) beats the threshold
+    and the new follower need not brake harder than b_safe; arrays broadcast.
 
-    Missing followers contribute zero change: pass equal before/after values.
+    A missing follower contributes zero change to `gain`.
     """
-    gain = incentive(
-        np.asarray(ego_accel_after) - ego_accel_now,
-        np.asarray(new_follower_after) - new_follower_now,
-        np.asarray(old_follower_after) - old_follower_now,
-        politeness=politeness,
-    )
-    return (gain > threshold) & is_safe(new_follower_after, safe_decel=safe_decel)
+    return (np.asarray(gain) > threshold) & is_safe(new_follower_accel_after, safe_decel=safe_decel)

@@ -72,8 +72,3 @@ class LaneIndex:
         safe_rank = np.minimum(np.maximum(rank, 0), n - 1)
         valid = (rank >= 0) & (rank < n) & (self.sorted_lane[safe_rank] == target_lane)
         return np.where(valid, self.order[safe_rank], NO_VEHICLE)
-
-
-def neighbors_in_lane(lane, x, length, target_lane) -> LaneNeighbors:
-    """One-off query; build a LaneIndex instead when asking several times on the same snapshot."""
-    return LaneIndex.build(lane, x, length).neighbors(target_lane)
