@@ -7,13 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from trustmarl_cli.spec.models import TrustEvidenceSpec
 from trustmarl_cli.trust import (
     PairMemory,
     TrustParams,
     comfort_reward,
     cooperation_factor,
     cooperative_reward,
-    delta_leader,
+    delta_close_follower,
+    delta_cut_in,
+    delta_leader_brake,
     delta_target_follower,
     efficiency_reward,
     mean_neighbour_trust,
@@ -70,22 +73,58 @@ def test_ewma_equals_closed_form(t0, a, deltas):
 
 # --- Eq 18 -------------------------------------------------------------------
 
-def test_delta_leader():
-    decel = np.array([0.5, 2.0, 2.0, 1.5, -1.0])
+EVIDENCE = TrustEvidenceSpec()
+
+
+def test_delta_leader_brake_only_punishes_unprovoked_hard_braking():
+    decel = np.array([0.5, 1.2, 1.2, 1.0, -1.0])
     reason = np.array([False, False, True, False, False])
     # gentle braking, unprovoked hard braking, provoked hard braking, at threshold, accelerating
-    np.testing.assert_array_equal(delta_leader(decel, reason, threshold=1.5), [1, 0, 1, 1, 1])
+    delta = delta_leader_brake(decel, reason, EVIDENCE)
+    np.testing.assert_array_equal(np.isnan(delta), [True, False, True, True, True])
+    assert delta[1] == 0.0
 
 
-def test_delta_target_follower():
-    change = np.array([2.0, 0.0, -0.05, -0.1, -0.5])
-    np.testing.assert_array_equal(delta_target_follower(change, tolerance=0.1), [1, 1, 1, 1, 0])
+def test_delta_target_follower_yield_or_steady_long_gap_is_cooperative():
+    nominal = np.zeros(6)
+    accel = np.array([-0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # only the first slows below nominal IDM
+    gap_now = np.array([10.0, 40.0, 40.0, 10.0, 200.0, -3.0])
+    gap_before = np.array([12.0, 40.0, 45.0, 10.0, 210.0, 2.0])
+    speed = np.full(6, 25.0)  # 40 m is a 1.6 s gap, 10 m a 0.4 s one, 200 m beyond the relevant 3 s
+    delta = delta_target_follower(accel, nominal, gap_now, gap_before, speed, EVIDENCE)
+    # yields; keeps a long gap; long but shrinking; holds a short one; not interacting; drove past i
+    np.testing.assert_array_equal(delta[[0, 1, 2, 3, 5]], [1, 1, 0, 0, 0])
+    assert np.isnan(delta[4])
+
+
+def test_delta_cut_in_judges_the_gap_left_not_the_closing_speed():
+    # a fast cut-in 15 m ahead of a slower CAV: no closing, but a 0.75 s time gap -> discourteous;
+    # a lane change 40 m ahead of a faster CAV: 1.6 s and TTC 8 s -> courteous
+    gap = np.array([15.0, 40.0, 40.0])
+    cav_speed = np.array([20.0, 25.0, 25.0])
+    cutter_speed = np.array([28.0, 20.0, 15.0])  # the last one leaves a TTC of 4 s... and 40/10 = 4 >= 3
+    np.testing.assert_array_equal(delta_cut_in(gap, cav_speed, cutter_speed, EVIDENCE), [0, 1, 1])
+    assert delta_cut_in(np.array([30.0]), np.array([25.0]), np.array([10.0]), EVIDENCE)[0] == 0  # TTC 2 s
+
+
+def test_delta_close_follower_against_a_nominal_driver():
+    speed = np.full(5, 28.0)
+    # 1.3 s (a nominal IDM driver would brake): 0; 2.5 s: 1; 0.8 s but dropping back: none;
+    # 2.5 s but still closing in: none; 5 s: not following
+    gap_now = np.array([36.4, 70.0, 22.4, 70.0, 140.0])
+    gap_before = np.array([36.4, 70.0, 20.0, 73.0, 140.0])
+    delta = delta_close_follower(gap_now, gap_before, speed, speed, EVIDENCE)
+    np.testing.assert_array_equal(delta[:2], [0, 1])
+    assert np.isnan(delta[2:]).all()
+    slow = delta_close_follower(np.array([5.0]), np.array([5.0]), np.array([2.0]), np.array([2.0]), EVIDENCE)
+    assert np.isnan(slow[0])  # queues give no evidence
 
 
 def test_yielding_follower_gains_and_closing_follower_loses_trust():
     memory = PairMemory(capacity=4)
     for _ in range(5):
-        delta = delta_target_follower(np.array([0.3, -0.4]))
+        delta = delta_target_follower(np.array([-0.5, 0.3]), np.zeros(2), np.array([20.0, 10.0]),
+                                      np.array([20.0, 12.0]), np.full(2, 25.0), EVIDENCE)
         trust = observe_interactions(memory, [0, 0], [1, 2], delta)
     assert trust[0] > 0.9 > 0.4 > 0.1 > trust[1]
 

@@ -1,10 +1,10 @@
-"""Trust and rewards observed in real SUMO episodes on the tiny network (issue 3, section 6).
+"""Trust observed in real SUMO episodes on the tiny network (issue 7, section 1).
 
-Followers are scripted through single-style human populations: every human
-of a 'cooperative' population yields to mergers (the driver model of
-traffic/human_driver.py), every human of an 'aggressive' one closes the gap.
-The assertions compare what the tracker observed for those followers, so they
-fail if δ stops seeing the difference.
+The styles of tests/test_episode.py's populations behave differently by
+construction (traffic/human_driver.py: cooperative drivers yield and keep long
+headways, aggressive ones close gaps and follow closely). These tests fail if
+the δ of trust/evidence.py stops seeing the difference, if trust is observed
+too rarely, or if trust orders the styles the wrong way round.
 """
 
 from __future__ import annotations
@@ -15,80 +15,108 @@ from test_episode import _job, _single_style
 
 import trustmarl_cli.run.episode as episode_module
 from trustmarl_cli.metrics.schema import TRUST_SCHEMA
+from trustmarl_cli.metrics.trust_totals import ROLE_NAMES
+from trustmarl_cli.observe.trust_observer import ROLES
 from trustmarl_cli.run.episode import run_episode
-from trustmarl_cli.trust.tracker import ROLES, TrustTracker
+from trustmarl_cli.run.stepper import EpisodeStepper
 
-FOLLOWER = ROLES.index("target_follower")
 STYLE_CODE = {"cooperative": 0, "normal": 1, "aggressive": 2}
 TAU = 0.4
+INITIAL_TRUST = 0.5
+T_90 = 2.132  # Student t quantile for a two-sided 90 % interval with 4 degrees of freedom
 
 
-def _run_with_tracker(monkeypatch, job):
-    made: list[TrustTracker] = []
+def _run_keeping_stepper(monkeypatch, job):
+    made: list[EpisodeStepper] = []
 
-    class Kept(TrustTracker):
+    class Kept(EpisodeStepper):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             made.append(self)
 
-    monkeypatch.setattr(episode_module, "TrustTracker", Kept)
+    monkeypatch.setattr(episode_module, "EpisodeStepper", Kept)
     return run_episode(job), made[-1]
 
 
 def _pooled(trust, group):
+    """Observation-weighted mean trust towards one group, and the number of observations."""
     n = trust[f"n_trust_{group}"].to_numpy()
     mean = np.nan_to_num(trust[f"mean_trust_{group}"].to_numpy())
-    return float((mean * n).sum() / n.sum()), int(n.sum())
+    return (float((mean * n).sum() / n.sum()) if n.sum() else float("nan")), int(n.sum())
+
+
+def test_observer_and_table_agree_on_role_names():
+    assert ROLES == ROLE_NAMES
 
 
 @pytest.fixture(scope="module")
-def single_style():
-    """human method (trust only observes), 30 % CAVs, 1200 veh/h, one population per style."""
+def mixed():
+    """human method (trust only observes), 55 % CAVs, 1200 veh/h, the default style mix, 15 min."""
     mp = pytest.MonkeyPatch()
-    runs = {}
     try:
-        for style in ("cooperative", "aggressive"):
-            job = _job(method="human", penetration=30, density=1200, duration_s=900, drivers=_single_style(style))
-            runs[style] = _run_with_tracker(mp, job)
+        return _run_keeping_stepper(mp, _job(method="human", penetration=55, density=1200, duration_s=900))
     finally:
         mp.undo()
-    return runs
 
 
-def test_yielding_followers_earn_delta_one_and_rising_trust(single_style):
-    tables, tracker = single_style["cooperative"]
-    counts = tracker.role_counts[FOLLOWER, STYLE_CODE["cooperative"]]  # (δ = 0, δ = 1)
-    assert counts.sum() >= 15  # enough scripted interactions to judge
-    assert counts[1] / counts.sum() > 0.8
-    trust, n = _pooled(tables["trust"].to_pandas(), "cooperative")
-    assert trust > 0.6  # rose clearly above the initial T(0) = 0.5
-
-
-def test_gap_closing_followers_earn_delta_zero_and_falling_trust(single_style):
-    tables, tracker = single_style["aggressive"]
-    counts = tracker.role_counts[FOLLOWER, STYLE_CODE["aggressive"]]
-    assert counts.sum() >= 15
-    assert counts[0] / counts.sum() > 0.6
-    trust, n = _pooled(tables["trust"].to_pandas(), "aggressive")
-    assert trust < TAU  # fell below T(0) = 0.5 and below τ
-
-
-def test_trust_separates_the_styles_in_a_mixed_population():
-    tables = run_episode(_job(method="game-theory", penetration=30, density=1200, duration_s=900))
+def test_every_style_is_observed_often_and_in_several_roles(mixed):
+    tables, stepper = mixed
     trust = tables["trust"].to_pandas()
-    cooperative, n_coop = _pooled(trust, "cooperative")
-    aggressive, n_aggr = _pooled(trust, "aggressive")
-    assert n_coop >= 5 and n_aggr >= 5
-    assert aggressive < TAU < cooperative
+    for style in STYLE_CODE:
+        assert _pooled(trust, style)[1] >= 20, style  # dozens of observations, not a handful
+    counts = stepper.totals.role_delta_counts.sum(axis=(1, 2))
+    for role in ("target_follower", "cut_in", "close_follower"):
+        assert counts[ROLES.index(role)] > 0, role
 
 
-def test_trust_table_and_reward_columns(single_style):
-    tables, _ = single_style["cooperative"]
+def test_trust_orders_the_styles_in_mixed_traffic(mixed):
+    trust = mixed[0]["trust"].to_pandas()
+    cooperative, normal, aggressive = (_pooled(trust, s)[0] for s in STYLE_CODE)
+    assert aggressive < TAU < min(cooperative, normal)
+    assert aggressive < normal
+
+
+def test_single_style_populations_are_separated_over_seeds():
+    """Non-overlapping 90 % confidence intervals of per-episode trust over 5 seeds, in the style order."""
+    intervals = {}
+    for style in STYLE_CODE:
+        values = []
+        for seed in range(5):
+            job = _job(method="human", penetration=50, density=1200, seed=seed, duration_s=900,
+                       drivers=_single_style(style))
+            values.append(_pooled(run_episode(job)["trust"].to_pandas(), style)[0])
+        values = np.array(values)
+        half = T_90 * values.std(ddof=1) / np.sqrt(values.size)
+        intervals[style] = (values.mean() - half, values.mean() + half)
+    assert intervals["aggressive"][1] < intervals["normal"][0], intervals
+    assert intervals["normal"][1] < intervals["cooperative"][0], intervals
+    assert intervals["aggressive"][1] < INITIAL_TRUST, intervals  # fell below T(0) in every seed's reach
+
+
+def test_yielding_followers_earn_delta_one_and_gap_closers_delta_zero():
+    follower = ROLES.index("target_follower")
+    mp = pytest.MonkeyPatch()
+    try:
+        share = {}
+        for style in ("cooperative", "aggressive"):
+            job = _job(method="human", penetration=70, density=1200, duration_s=900, drivers=_single_style(style))
+            counts = _run_keeping_stepper(mp, job)[1].totals.role_delta_counts[follower, STYLE_CODE[style]]
+            assert counts.sum() >= 15, style  # enough merges to judge
+            share[style] = counts[1] / counts.sum()
+    finally:
+        mp.undo()
+    assert share["cooperative"] > 0.7 and share["aggressive"] < 0.4, share
+
+
+def test_trust_table_and_reward_columns(mixed):
+    tables, _ = mixed
     trust = tables["trust"]
     assert trust.schema.equals(TRUST_SCHEMA)
     frame = trust.to_pandas()
     assert len(frame) == 15  # 900 s of collection in 60 s intervals
     assert (frame.begin_s.diff().dropna() == 60).all() and frame.begin_s.iloc[0] == 60
+    roles = frame[[f"n_obs_{r}" for r in ROLES]].sum(axis=1)
+    assert (roles == frame.n_observations).all()
     episode = tables["episodes"].to_pylist()[0]
     assert 0.0 <= episode["mean_lambda"] <= 1.0
     assert episode["mean_reward_self"] < 0  # every self-reward term is <= 0

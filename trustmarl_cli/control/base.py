@@ -15,7 +15,8 @@ import numpy as np
 
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import DriverParams, HumanDecisions, RoadState
-from trustmarl_cli.trust.tracker import TrustView
+from trustmarl_cli.trust.rewards import AgentRewards
+from trustmarl_cli.trust.update import TrustView
 
 
 @dataclass(frozen=True)
@@ -25,12 +26,14 @@ class TrafficState:
     time_s: float
     road: RoadState
     params: DriverParams
-    human: HumanDecisions  # what the human driver model would do, for every vehicle
+    human: HumanDecisions | None  # what the human driver model would do (None between its 1 Hz steps)
     is_cav: np.ndarray  # bool
     is_ramp: np.ndarray  # bool: entered from the ramp
     has_merged: np.ndarray  # bool: ramp vehicle already on the mainline
     slot: np.ndarray  # stable per-episode vehicle index (survives other vehicles leaving)
     trust: TrustView | None = None  # T_ij between vehicles of this step; every method's episode tracks it
+    rewards: AgentRewards | None = None  # Eqs 7-13 per vehicle; the learners' per-CAV rewards
+    accel: np.ndarray | None = None  # SUMO's acceleration of each vehicle at this step [m/s^2]
 
 
 @dataclass(frozen=True)
@@ -44,7 +47,13 @@ class Actions:
 
 
 class Controller(Protocol):
-    """A method: reset once per episode, then asked for actions at every decision step."""
+    """A method: reset once per episode, then asked for actions at every decision step.
+
+    `reset` reads every parameter the method uses (scan range, thresholds, decision
+    interval) from the scenario. A controller may set `decision_interval_s` (a divisor of
+    the scenario's) to be asked more often than the human model's steps; between those,
+    `TrafficState.human` is None.
+    """
 
     def reset(self, seed: int, scenario: ScenarioSpec) -> None: ...
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from trustmarl_cli.sim.network import LaneGeometry
+from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.demand import DemandPlan
 
@@ -102,3 +103,34 @@ def write_detectors(path: Path, detectors: list[Detector], period_s: float, outp
         )
     lines.append("</additional>\n")
     path.write_text("".join(lines))
+
+
+TELEPORT_AFTER_S = 300.0  # SUMO removes a vehicle stuck this long [s]
+
+
+def sumo_arguments(job: JobSpec, net: Path, workdir: Path, end_s: float) -> list[str]:
+    """SUMO's command line for one job: its inputs in `workdir`, collisions counted but not resolved."""
+    scenario = job.scenario
+    return [
+        "--net-file", str(net),
+        "--route-files", str(workdir / "demand.rou.xml"),
+        "--additional-files", str(workdir / "detectors.add.xml"),
+        "--step-length", f"{scenario.step_length_s:g}",
+        "--begin", "0", "--end", f"{end_s:g}",
+        "--seed", str(job.seed),
+        "--no-step-log", "true", "--no-warnings", "true",
+        "--time-to-teleport", f"{TELEPORT_AFTER_S:g}",
+        "--collision.action", "warn", "--collision.check-junctions", "true",
+        "--collision.mingap-factor", "0",
+        "--collision-output", str(workdir / "collisions.xml"),
+        "--tripinfo-output", str(workdir / "tripinfo.xml"),
+        "--tripinfo-output.write-unfinished", "true",
+        "--statistic-output", str(workdir / "statistics.xml"),
+    ]
+
+
+def write_inputs(job: JobSpec, plan: DemandPlan, lanes: dict[str, LaneGeometry], workdir: Path) -> None:
+    """The demand and detector files of one job into `workdir`."""
+    write_demand(workdir / "demand.rou.xml", plan)
+    detectors = plan_detectors(lanes, job.scenario.geometry.detector_spacing_m)
+    write_detectors(workdir / "detectors.add.xml", detectors, job.scenario.detector_period_s, "loops.xml")

@@ -108,6 +108,78 @@ class DriverPopulationSpec(_Frozen):
         return self
 
 
+class TrustEvidenceSpec(_Frozen):
+    """When a neighbour's behaviour is evidence for δ (Eq 18), judged against a nominal Table 2 driver.
+
+    docs/decisions/trust_integration.md argues every value; none is tuned on a metric.
+    """
+
+    yield_margin_mps2: float = Field(
+        0.3, ge=0.0, le=3.0,
+        description="target-lane follower: slowing this far below nominal IDM towards its own leader is yielding [m/s^2]",
+    )
+    courteous_time_gap_s: float = Field(
+        1.2, gt=0.0, le=5.0,
+        description="target-lane follower: a time gap at least this long that does not shrink makes room (IDM T, Table 2) [s]",
+    )
+    gap_tolerance_m: float = Field(
+        0.5, ge=0.0, le=10.0, description="a gap that shrinks by at most this over a judging period 'does not shrink' [m]"
+    )
+    relevant_time_gap_s: float = Field(
+        3.0, gt=0.0, le=20.0,
+        description="a follower farther back than this time gap is not interacting: no evidence [s]",
+    )
+    cut_in_min_time_gap_s: float = Field(
+        1.0, gt=0.0, le=5.0, description="cut-in: courteous only when it leaves the CAV at least this time gap [s]"
+    )
+    cut_in_min_ttc_s: float = Field(
+        3.0, gt=0.0, le=20.0, description="cut-in: courteous only when it leaves the CAV at least this TTC [s]"
+    )
+    close_follow_headway_s: float = Field(
+        1.0, gt=0.0, le=5.0, description="follower of a CAV: a time headway below this is tailgating (δ = 0) [s]"
+    )
+    nominal_brake_margin_mps2: float = Field(
+        0.3, ge=0.0, le=3.0,
+        description="follower of a CAV: a gap at which nominal IDM would brake harder than this is too close "
+                    "(Table 2 MOBIL Δa_th) [m/s^2]",
+    )
+    hard_brake_mps2: float = Field(
+        1.0, gt=0.0, le=10.0,
+        description="leader: braking harder than this over a judging period, without a reason, is δ = 0 (below SUMO's b) [m/s^2]",
+    )
+    reason_brake_mps2: float = Field(
+        0.5, ge=0.0, le=10.0,
+        description="leader: its own nominal IDM (or its own leader) asking for this much braking is a reason [m/s^2]",
+    )
+    min_judge_speed_mps: float = Field(
+        5.0, ge=0.0, le=40.0, description="headways of followers slower than this (queues) are no evidence [m/s]"
+    )
+    target_follower_period_s: float = Field(
+        1.0, ge=0.0, le=60.0, description="at most one target-lane follower update per pair in this period [s]"
+    )
+    close_follower_period_s: float = Field(
+        5.0, ge=0.0, le=600.0, description="at most one close-follower update per pair in this period [s]"
+    )
+    leader_brake_period_s: float = Field(
+        5.0, ge=0.0, le=600.0, description="at most one leader-braking update per pair in this period [s]"
+    )
+
+    @model_validator(mode="after")
+    def _headways_ordered(self) -> TrustEvidenceSpec:
+        if self.reason_brake_mps2 > self.hard_brake_mps2:
+            raise ValueError("reason_brake_mps2 must not exceed hard_brake_mps2")
+        return self
+
+
+class TrustSpec(_Frozen):
+    """Trust model of Section 4.2 (Eqs 17-18, Table 2) and when behaviour counts as evidence."""
+
+    initial_trust: float = Field(0.5, ge=0.0, le=1.0, description="T_ij(0) (Table 2) [-]")
+    alpha_hat: float = Field(0.6, gt=0.0, lt=1.0, description="α̂, smoothing factor of Eq 17 (Table 2) [-]")
+    tau: float = Field(0.4, ge=0.0, lt=1.0, description="τ, trust threshold of Eqs 13 and 19 (Table 2) [-]")
+    evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
+
+
 class ScenarioSpec(_Frozen):
     """One SUMO scenario: geometry, demand split, timing and metric thresholds."""
 
@@ -127,6 +199,7 @@ class ScenarioSpec(_Frozen):
     ttc_conflict_s: float = Field(1.5, gt=0.0, le=10.0, description="TTC below this is a conflict [s]")
     pet_conflict_s: float = Field(1.0, gt=0.0, le=10.0, description="PET below this is a conflict [s]")
     cav_scan_range_m: float = Field(100.0, gt=0.0, le=1_000.0, description="CAV communication range d_s [m]")
+    trust: TrustSpec = Field(default_factory=TrustSpec)
     sim_time_budget_s: float | None = Field(
         None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
     )

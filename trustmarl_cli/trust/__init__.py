@@ -18,10 +18,15 @@ from trustmarl_cli.trust.rewards import (
     total_reward,
     trust_for_cooperation_factor,
 )
+from trustmarl_cli.trust.evidence import (
+    delta_close_follower,
+    delta_cut_in,
+    delta_leader_brake,
+    delta_target_follower,
+)
 from trustmarl_cli.trust.update import (
     PairMemory,
-    delta_leader,
-    delta_target_follower,
+    TrustView,
     observe_interactions,
     pairs_in_scan_range,
     update_trust,
@@ -33,7 +38,10 @@ __all__ = [
     "comfort_reward",
     "cooperation_factor",
     "cooperative_reward",
-    "delta_leader",
+    "TrustView",
+    "delta_close_follower",
+    "delta_cut_in",
+    "delta_leader_brake",
     "delta_target_follower",
     "efficiency_reward",
     "mean_neighbour_trust",

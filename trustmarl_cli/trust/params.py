@@ -1,4 +1,4 @@
-"""Trust-model and reward parameters (Table 2), plus the δ thresholds the paper leaves open."""
+"""Trust-model and reward parameters (Table 2); the δ evidence thresholds are `spec.TrustEvidenceSpec`."""
 
 from __future__ import annotations
 
@@ -27,12 +27,6 @@ class TrustParams:
     """w_c, weight of the comfort term in Eq 8 (Table 2) [-]."""
     w_efficiency: float = 1.0
     """w_e, weight of the efficiency term in Eq 8 (Table 2) [-]."""
-    leader_brake_threshold_mps2: float = 1.5
-    """Ours: a leader braking harder than this without a reason ahead earns δ = 0 (Eq 18);
-    equals the IDM comfortable deceleration b of Table 2 [m/s^2]."""
-    gap_tolerance_m: float = 0.1
-    """Ours: a target-lane follower may close the gap by this much per interaction step
-    and still earn δ = 1 (Eq 18); absorbs position noise [m]."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -45,9 +39,14 @@ class TrustParams:
             "w_safety": self.w_safety >= 0.0,
             "w_comfort": self.w_comfort >= 0.0,
             "w_efficiency": self.w_efficiency >= 0.0,
-            "leader_brake_threshold_mps2": self.leader_brake_threshold_mps2 > 0.0,
-            "gap_tolerance_m": self.gap_tolerance_m >= 0.0,
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"TrustParams: out of range: {', '.join(bad)}")
+
+    @staticmethod
+    def for_scenario(scenario) -> TrustParams:
+        """The scenario's trust model (Table 2 values unless the spec overrides them) and scan range d_s."""
+        trust = scenario.trust
+        return TrustParams(initial_trust=trust.initial_trust, alpha_hat=trust.alpha_hat, tau=trust.tau,
+                           scan_range_m=scenario.cav_scan_range_m)

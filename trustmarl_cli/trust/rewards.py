@@ -7,6 +7,8 @@ Per-vehicle arrays are in slot order; per-pair arrays come with index arrays
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from trustmarl_cli.trust.params import TrustParams
@@ -84,3 +86,29 @@ def total_reward(r_self, r_coop, lam) -> np.ndarray:
     """Eq 7: (1 - λ) R^self + λ R^coop."""
     lam = np.asarray(lam, dtype=float)
     return (1.0 - lam) * np.asarray(r_self, dtype=float) + lam * np.asarray(r_coop, dtype=float)
+
+
+@dataclass(frozen=True)
+class AgentRewards:
+    """Eqs 7-13 of every vehicle of one step (one row per vehicle; only CAV rows are rewards of agents)."""
+
+    self_reward: np.ndarray  # R^self, Eq 8
+    cooperative: np.ndarray  # R^coop, Eq 12
+    cooperation_factor: np.ndarray  # λ, Eq 13
+    total: np.ndarray  # R, Eq 7
+
+
+def agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, partner_trust,
+                  params: TrustParams = _DEFAULTS) -> AgentRewards:
+    """Eqs 7-13 for every vehicle of a step, each one value per vehicle.
+
+    `pair_i`/`pair_j`/`pair_trust` are the scan-range pairs of Eq 12 with their T_ij;
+    `partner_trust` is T towards each vehicle's interaction partner (NaN: none), which
+    Eq 13 uses before falling back to the neighbour mean (`trust_for_cooperation_factor`).
+    """
+    r_self = self_reward(headway_m, jerk_mps3, speed_mps, params)
+    r_coop = cooperative_reward(pair_i, pair_j, pair_trust, r_self)
+    neighbour_mean = mean_neighbour_trust(pair_i, pair_trust, r_self.size)
+    lam = cooperation_factor(trust_for_cooperation_factor(partner_trust, neighbour_mean, params.initial_trust),
+                             params.tau)
+    return AgentRewards(r_self, r_coop, lam, total_reward(r_self, r_coop, lam))

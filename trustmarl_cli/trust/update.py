@@ -1,4 +1,4 @@
-"""Trust update (Eq 17), the cooperation signal δ (Eq 18), and memory of T_ij per vehicle pair.
+"""Trust update (Eq 17) and memory of T_ij per vehicle pair; δ (Eq 18) is in `trust.evidence`.
 
 Pairs are two integer arrays `i` (the trusting CAV) and `j` (the trusted
 neighbour), both vehicle slots: small integers that the simulation layer hands
@@ -9,39 +9,19 @@ dense table rather than a sorted key array.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from trustmarl_cli.trust.params import TrustParams
 
 _DEFAULTS = TrustParams()
-LEADER_BRAKE_THRESHOLD = _DEFAULTS.leader_brake_threshold_mps2  # [m/s^2]
-GAP_TOLERANCE = _DEFAULTS.gap_tolerance_m  # [m]
 INITIAL_CAPACITY = 256  # vehicle slots allocated up front; the table doubles when a larger slot arrives [-]
 
 
 def update_trust(trust: np.ndarray, delta: np.ndarray, alpha_hat: float = _DEFAULTS.alpha_hat) -> np.ndarray:
     """Eq 17: T_ij(t+1) = (1 - α̂) T_ij(t) + α̂ δ(a_j^t), elementwise over pairs [-]."""
     return (1.0 - alpha_hat) * np.asarray(trust, dtype=float) + alpha_hat * np.asarray(delta, dtype=float)
-
-
-def delta_leader(leader_decel, leader_has_reason, threshold: float = LEADER_BRAKE_THRESHOLD) -> np.ndarray:
-    """Eq 18 for i's leader j: 1 unless j braked harder than `threshold` [m/s^2] with no reason ahead of it.
-
-    `leader_decel` is j's deceleration, positive when braking (pass -acceleration) [m/s^2];
-    `leader_has_reason` says j itself had a cause to brake (its own leader close or braking,
-    a lane end, a stop), as judged by the simulation layer.
-    """
-    unprovoked_brake = (np.asarray(leader_decel, dtype=float) > threshold) & ~np.asarray(leader_has_reason, bool)
-    return np.where(unprovoked_brake, 0.0, 1.0)
-
-
-def delta_target_follower(gap_change_m, tolerance: float = GAP_TOLERANCE) -> np.ndarray:
-    """Eq 18 for the target-lane follower j while i wants to change: 1 if j kept or opened the gap.
-
-    `gap_change_m` is gap(t) - gap(t-1) between j's front and i's rear over one interaction
-    step [m]; closing it by more than `tolerance` [m] earns 0.
-    """
-    return np.where(np.asarray(gap_change_m, dtype=float) >= -tolerance, 1.0, 0.0)
 
 
 def pairs_in_scan_range(x_m, is_owner, scan_range_m: float = _DEFAULTS.scan_range_m):
@@ -140,3 +120,18 @@ def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float = _DE
     new = update_trust(memory.lookup(i, j), delta, alpha_hat)
     memory.write(i, j, new)
     return new
+
+
+@dataclass(frozen=True)
+class TrustView:
+    """What a controller may read: T_ij between the vehicles of the current step (local indices)."""
+
+    memory: PairMemory
+    rows: np.ndarray  # memory row of each vehicle of the step
+    tau: float
+    initial_trust: float
+
+    def between(self, i, j) -> np.ndarray:
+        """T_ij for local index arrays i (truster) and j (trusted); T(0) for pairs never met [-]."""
+        i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+        return self.memory.lookup(self.rows[i], self.rows[j])

@@ -1,0 +1,123 @@
+"""Trust, games and rewards aggregated for the `trust` table and the episode row.
+
+The observer (`observe.trust_observer`) and the stepper hand over what happened
+at each step; this module bins it by trust-table interval and by the true style
+of the trusted vehicle. The style is used here only, for reporting: no δ, trust
+value or decision ever reads it (docs/decisions/trust_integration.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+N_GROUPS = 4  # reporting groups of the trusted vehicle: cooperative, normal, aggressive (STYLES order), CAV
+ROLE_NAMES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # observe.trust_observer.ROLES
+
+
+class TrustTotals:
+    """Sums per trust-table interval (rows) plus whole-episode means over CAV decision steps."""
+
+    def __init__(self, *, warmup_s: float, end_s: float, interval_s: float):
+        self.warmup_s, self.end_s, self.interval_s = float(warmup_s), float(end_s), float(interval_s)
+        n = max(1, math.ceil((end_s - warmup_s) / interval_s - 1e-9))
+        self.n = n
+        self.trust_sum = np.zeros((n, N_GROUPS))  # T_ij right after each δ observation, by j's group
+        self.trust_count = np.zeros((n, N_GROUPS), dtype=np.int64)
+        self.role_count = np.zeros((n, len(ROLE_NAMES)), dtype=np.int64)
+        self.observations = np.zeros(n, dtype=np.int64)
+        self.cooperative_observations = np.zeros(n, dtype=np.int64)
+        self.games = np.zeros(n, dtype=np.int64)
+        self.cooperative_games = np.zeros(n, dtype=np.int64)
+        self.lambda_sum = np.zeros(n)
+        self.reward_sum = np.zeros(n)
+        self.agent_steps = np.zeros(n, dtype=np.int64)
+        self.sums = {"lambda": 0.0, "self": 0.0, "coop": 0.0, "total": 0.0}
+        self.total_agent_steps = 0
+        # whole-episode δ observations by role, group of j and δ (diagnostics and tests; warm-up included)
+        self.role_delta_counts = np.zeros((len(ROLE_NAMES), N_GROUPS, 2), dtype=np.int64)
+
+    def _interval(self, time_s: float) -> int:
+        if not self.warmup_s <= time_s < self.end_s:
+            return -1
+        return min(int((time_s - self.warmup_s) // self.interval_s), self.n - 1)
+
+    def add_observations(self, time_s: float, group: np.ndarray, role: np.ndarray, delta: np.ndarray,
+                         trust: np.ndarray) -> None:
+        """δ observations of one step: the trusted vehicle's group, role, δ and the updated T_ij."""
+        if not delta.size:
+            return
+        np.add.at(self.role_delta_counts, (role, group, delta.astype(np.int64)), 1)
+        k = self._interval(time_s)
+        if k < 0:
+            return
+        self.trust_sum[k] += np.bincount(group, weights=trust, minlength=N_GROUPS)
+        self.trust_count[k] += np.bincount(group, minlength=N_GROUPS)
+        self.role_count[k] += np.bincount(role, minlength=len(ROLE_NAMES))
+        self.observations[k] += delta.size
+        self.cooperative_observations[k] += int(delta.sum())
+
+    def add_rewards(self, time_s: float, lam: np.ndarray, r_self: np.ndarray, r_coop: np.ndarray,
+                    r_total: np.ndarray) -> None:
+        """λ and the rewards of Eqs 7-13 of the CAVs of one decision step."""
+        k = self._interval(time_s)
+        if k < 0 or not lam.size:
+            return
+        lam_sum, total_sum = float(lam.sum()), float(r_total.sum())
+        self.lambda_sum[k] += lam_sum
+        self.reward_sum[k] += total_sum
+        self.agent_steps[k] += lam.size
+        self.sums["lambda"] += lam_sum
+        self.sums["self"] += float(r_self.sum())
+        self.sums["coop"] += float(r_coop.sum())
+        self.sums["total"] += total_sum
+        self.total_agent_steps += lam.size
+
+    def add_games(self, time_s: float, n_games: int, n_cooperative_games: int) -> None:
+        k = self._interval(time_s)
+        if k >= 0 and n_games:
+            self.games[k] += n_games
+            self.cooperative_games[k] += n_cooperative_games
+
+    def episode_means(self) -> dict[str, float]:
+        """Mean λ and rewards over every CAV decision step of the collection window (NaN without CAVs)."""
+        n = self.total_agent_steps
+        nan = float("nan")
+        return {
+            "mean_lambda": self.sums["lambda"] / n if n else nan,
+            "mean_reward_self": self.sums["self"] / n if n else nan,
+            "mean_reward_coop": self.sums["coop"] / n if n else nan,
+            "mean_reward_total": self.sums["total"] / n if n else nan,
+        }
+
+    def interval_columns(self) -> dict[str, np.ndarray]:
+        """Columns of the `trust` table (docs/decisions/trust_integration.md), one row per interval."""
+        begin = self.warmup_s + self.interval_s * np.arange(self.n)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_trust = self.trust_sum / self.trust_count
+        share = lambda num, den: np.where(den > 0, num / np.maximum(den, 1), np.nan)  # noqa: E731
+        columns = {
+            "begin_s": begin,
+            "end_s": np.minimum(begin + self.interval_s, self.end_s),
+            "mean_trust_cooperative": mean_trust[:, 0],
+            "mean_trust_normal": mean_trust[:, 1],
+            "mean_trust_aggressive": mean_trust[:, 2],
+            "mean_trust_cav": mean_trust[:, 3],
+            "n_trust_cooperative": self.trust_count[:, 0],
+            "n_trust_normal": self.trust_count[:, 1],
+            "n_trust_aggressive": self.trust_count[:, 2],
+            "n_trust_cav": self.trust_count[:, 3],
+            "n_observations": self.observations,
+            "cooperative_observation_share": share(self.cooperative_observations, self.observations),
+        }
+        for r, name in enumerate(ROLE_NAMES):
+            columns[f"n_obs_{name}"] = self.role_count[:, r]
+        columns.update({
+            "n_games": self.games,
+            "n_cooperative_games": self.cooperative_games,
+            "cooperative_game_share": share(self.cooperative_games, self.games),
+            "mean_lambda": share(self.lambda_sum, self.agent_steps),
+            "mean_reward_total": share(self.reward_sum, self.agent_steps),
+        })
+        return columns

@@ -1,0 +1,278 @@
+"""Who did what to which CAV: the interaction roles of Eq 18, observed along the whole corridor.
+
+`TrustObserver` is the stateful side of Section 4.2 inside a SUMO episode. At each
+of its steps it finds every neighbour j that is in an interaction role towards a
+CAV i, asks the pure δ functions of `trust.evidence` for a verdict, and applies
+Eq 17 through `trust.update.observe_interactions`. It remembers what the next
+step compares against (speeds, lanes, leaders, followers, intents) and when each
+pair was last judged in each role, so that a pair gets at most one update per
+role per judging period.
+
+Roles (docs/decisions/trust_integration.md):
+- target_follower: j follows in the lane i is trying to enter, until i is in it;
+- cut_in: j changed into i's lane and became its leader (a ramp merger included);
+- close_follower: j has followed i in its lane since the last step;
+- leader_brake: j, i's leader since the last step, braked hard without a reason.
+
+Everything is vectorized over the vehicles of the step; pairs are index arrays.
+Fleet slots are never reused in an episode, so they map to compact rows of the
+pair tables, handed back when a vehicle leaves. The true driving style never
+enters here: the metrics layer bins the returned observations by style.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.traffic import idm
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT,
+    HumanDecisions,
+    RoadState,
+    leader_speed,
+    with_lane_end_obstacle,
+)
+from trustmarl_cli.trust.evidence import (
+    delta_close_follower,
+    delta_cut_in,
+    delta_leader_brake,
+    delta_target_follower,
+)
+from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.update import INITIAL_CAPACITY, PairMemory, TrustView, observe_interactions
+
+ROLES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # j's role towards i (Eq 18)
+TARGET_FOLLOWER, CUT_IN, CLOSE_FOLLOWER, LEADER_BRAKE = range(len(ROLES))
+MERGER_APPROACH_M = 50.0  # a CAV on the ramp this close to the acceleration lane is already trying to enter [m]
+NEVER = -np.inf  # last-judged time of a pair never judged [s]
+
+
+@dataclass(frozen=True)
+class TrustObservation:
+    """What one observer step produced (local indices into the step's vehicles)."""
+
+    truster: np.ndarray  # i, a CAV
+    trusted: np.ndarray  # j
+    role: np.ndarray  # index into ROLES
+    delta: np.ndarray  # 0.0 or 1.0
+    trust: np.ndarray  # T_ij after the update (Eq 17)
+    partner: np.ndarray  # per vehicle: its interaction partner for λ (Eq 13), -1 when none
+    view: TrustView
+
+    @staticmethod
+    def empty(n: int, view: TrustView) -> TrustObservation:
+        none = np.zeros(0, dtype=np.int64)
+        return TrustObservation(none, none, none, np.zeros(0), np.zeros(0), np.full(n, -1, dtype=np.int64), view)
+
+
+@dataclass
+class _Intents:
+    """CAVs trying to enter a lane at the last step, and whom they watched there (fleet slots)."""
+
+    cav: np.ndarray
+    follower: np.ndarray
+    gap_m: np.ndarray
+    lane: np.ndarray
+
+    @staticmethod
+    def none() -> _Intents:
+        empty = np.zeros(0, dtype=np.int64)
+        return _Intents(empty, empty, np.zeros(0), empty)
+
+
+class TrustObserver:
+    """Trust memory of one episode, updated from observed interactions (Eqs 17-18)."""
+
+    def __init__(self, n_slots: int, params: TrustParams, evidence: TrustEvidenceSpec):
+        self.params, self.evidence = params, evidence
+        self.memory = PairMemory(INITIAL_CAPACITY, params.initial_trust)
+        self._periods = np.array([evidence.target_follower_period_s, 0.0, evidence.close_follower_period_s,
+                                  evidence.leader_brake_period_s])
+        self._last_judged = np.full((INITIAL_CAPACITY, INITIAL_CAPACITY, len(ROLES)), NEVER)
+        self._row_of = np.full(n_slots, -1, dtype=np.int64)
+        self._row_used = np.zeros(INITIAL_CAPACITY, dtype=bool)
+        self._departed: list[np.ndarray] = []
+        self._local = np.full(n_slots, -1, dtype=np.int64)
+        self._prev_speed = np.full(n_slots, np.nan)
+        self._prev_lane = np.full(n_slots, -1, dtype=np.int64)
+        self._prev_leader = np.full(n_slots, -1, dtype=np.int64)
+        self._prev_follower = np.full(n_slots, -1, dtype=np.int64)
+        self._prev_follower_gap = np.full(n_slots, np.nan)
+        self._prev_time = np.nan
+        self._intents = _Intents.none()
+
+    # ------------------------------------------------------------------ slots and rows
+    def departed(self, slots: np.ndarray) -> None:
+        """Vehicles left the network: their trust (as truster and as trusted) is forgotten at the next step."""
+        self._departed.append(np.asarray(slots, dtype=np.int64))
+
+    def _rows_for(self, slots: np.ndarray) -> np.ndarray:
+        if self._departed:
+            gone = np.concatenate(self._departed)
+            self._departed.clear()
+            rows = self._row_of[gone]
+            rows = rows[rows >= 0]
+            self.memory.forget(rows)
+            self._last_judged[rows, :, :] = NEVER
+            self._last_judged[:, rows, :] = NEVER
+            self._row_used[rows] = False
+            self._row_of[gone] = -1
+        rows = self._row_of[slots]
+        new = rows < 0
+        if new.any():
+            free = np.flatnonzero(~self._row_used)
+            k = int(new.sum())
+            if free.size < k:
+                self._grow(2 * self._row_used.size + k)
+                free = np.flatnonzero(~self._row_used)
+            given = free[:k]  # lowest free rows first (PairMemory's contract)
+            self._row_used[given] = True
+            self._row_of[slots[new]] = given
+            rows = self._row_of[slots]
+        return rows
+
+    def _grow(self, capacity: int) -> None:
+        used = np.zeros(capacity, dtype=bool)
+        used[: self._row_used.size] = self._row_used
+        self._row_used = used
+        old = self._last_judged
+        self._last_judged = np.full((capacity, capacity, len(ROLES)), NEVER)
+        self._last_judged[: old.shape[0], : old.shape[1]] = old
+
+    def view(self, rows: np.ndarray) -> TrustView:
+        return TrustView(self.memory, rows, self.params.tau, self.params.initial_trust)
+
+    def view_for(self, slots: np.ndarray) -> TrustView:
+        """Trust between these vehicles without observing anything (steps between observer steps)."""
+        return self.view(self._rows_for(slots))
+
+    # ------------------------------------------------------------------ one step
+    def observe(self, time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
+                is_cav: np.ndarray, slots: np.ndarray) -> TrustObservation:
+        """Judge every role pair of this step (Eq 18), update T_ij (Eq 17), and remember the step.
+
+        `accel_now` is SUMO's acceleration of each vehicle at this step [m/s^2].
+        """
+        n = slots.size
+        rows = self._rows_for(slots)
+        view = self.view(rows)
+        if not is_cav.any() and self._intents.cav.size == 0:
+            self._remember(time_s, road, human, slots)  # nobody judges: all-human traffic costs nothing here
+            return TrustObservation.empty(n, view)
+        self._local[slots] = np.arange(n)
+        pairs = [self._target_followers(road, human, accel_now), *self._own_lane_roles(time_s, road, human, is_cav,
+                                                                                        slots)]
+        self._local[slots] = -1  # only this step's vehicles are ever mapped
+        truster, trusted, role, delta = (np.concatenate(column) for column in zip(*pairs))
+        evidence = ~np.isnan(delta)
+        truster, trusted, role, delta = truster[evidence], trusted[evidence], role[evidence], delta[evidence]
+        ri, rj = rows[truster], rows[trusted]
+        due = time_s - self._last_judged[ri, rj, role] >= self._periods[role]
+        truster, trusted, role, delta, ri, rj = (a[due] for a in (truster, trusted, role, delta, ri, rj))
+        self._last_judged[ri, rj, role] = time_s
+        updated = np.empty(delta.size)
+        for r in range(len(ROLES)):  # a pair may be judged in several roles: one Eq 17 update per role
+            mine = np.flatnonzero(role == r)
+            if mine.size:
+                updated[mine] = observe_interactions(self.memory, ri[mine], rj[mine], delta[mine],
+                                                     self.params.alpha_hat)
+        partner = self._partners(human, is_cav, pairs[0][:2])
+        self._remember(time_s, road, human, slots)
+        return TrustObservation(truster, trusted, role, delta, updated, partner, view)
+
+    def _target_followers(self, road: RoadState, human: HumanDecisions, accel_now: np.ndarray):
+        """Role target_follower: the pairs noted by `note_intents` at the last step, judged now."""
+        intents = self._intents
+        i, j = self._local[intents.cav], self._local[intents.follower]
+        present = (i >= 0) & (j >= 0)
+        i, j, gap_before, lane = i[present], j[present], intents.gap_m[present], intents.lane[present]
+        # Judging stops once i is in the lane, and there is nothing to judge once j has left it.
+        still = (road.lane[i] != lane) & (road.lane[j] == lane)
+        i, j, gap_before = i[still], j[still], gap_before[still]
+        gap_now = road.x[i] - road.length[i] - road.x[j]
+        nominal = self._nominal_accel(road, human)
+        delta = delta_target_follower(accel_now[j], nominal[j], gap_now, gap_before, road.speed[j], self.evidence)
+        return i, j, np.full(i.size, TARGET_FOLLOWER), delta
+
+    def _own_lane_roles(self, time_s: float, road: RoadState, human: HumanDecisions, is_cav: np.ndarray,
+                        slots: np.ndarray):
+        """Roles cut_in, leader_brake (j = i's leader) and close_follower (j = i's follower), i a CAV."""
+        d_s, own = self.params.scan_range_m, human.own
+        cav = np.flatnonzero(is_cav)
+        # --- j = the leader within the scan range
+        has_leader = (own.leader[cav] >= 0) & (own.leader_gap[cav] <= d_s)
+        li, lj = cav[has_leader], own.leader[cav[has_leader]]
+        same_leader = self._prev_leader[slots[li]] == slots[lj]
+        changed_lane = (self._prev_lane[slots[lj]] >= 0) & (self._prev_lane[slots[lj]] != road.lane[lj])
+        cut = ~same_leader & changed_lane & ~np.isnan(self._prev_speed[slots[li]])
+        ci, cj = li[cut], lj[cut]
+        cut_delta = delta_cut_in(own.leader_gap[ci], road.speed[ci], road.speed[cj], self.evidence)
+
+        bi, bj = li[same_leader], lj[same_leader]
+        dt = time_s - self._prev_time
+        decel = -(road.speed - self._prev_speed[slots]) / dt if dt > 0 else np.full(slots.size, np.nan)
+        brake_delta = delta_leader_brake(np.nan_to_num(decel[bj], nan=0.0), self._brake_reason(road, human, decel)[bj],
+                                         self.evidence)
+        # --- j = the follower within the scan range, the same one as at the last step
+        has_follower = (own.follower[cav] >= 0) & (own.follower_gap[cav] <= d_s)
+        fi, fj = cav[has_follower], own.follower[cav[has_follower]]
+        stable = self._prev_follower[slots[fi]] == slots[fj]
+        fi, fj = fi[stable], fj[stable]
+        follow_delta = delta_close_follower(own.follower_gap[fi], self._prev_follower_gap[slots[fi]], road.speed[fj],
+                                            road.speed[fi], self.evidence)
+        return ((ci, cj, np.full(ci.size, CUT_IN), cut_delta),
+                (fi, fj, np.full(fi.size, CLOSE_FOLLOWER), follow_delta),
+                (bi, bj, np.full(bi.size, LEADER_BRAKE), brake_delta))
+
+    def _nominal_accel(self, road: RoadState, human: HumanDecisions) -> np.ndarray:
+        """What a nominal Table 2 driver would do in each vehicle's place: IDM towards its leader or lane end."""
+        gap, speed_ahead = with_lane_end_obstacle(road, human.own.leader_gap, leader_speed(road, human.own.leader))
+        return idm.idm_acceleration(road.speed, gap, speed_ahead)
+
+    def _brake_reason(self, road: RoadState, human: HumanDecisions, decel: np.ndarray) -> np.ndarray:
+        """Whether each vehicle's own situation asked for braking: nominal IDM, its leader braking, or a merger."""
+        level = self.evidence.reason_brake_mps2
+        own = human.own
+        ahead_brakes = np.where(own.leader >= 0, decel[np.maximum(own.leader, 0)], 0.0)
+        with np.errstate(invalid="ignore"):
+            return (-self._nominal_accel(road, human) >= level) | (ahead_brakes >= level) | human.merge_encounter
+
+    @staticmethod
+    def _partners(human: HumanDecisions, is_cav: np.ndarray, watched) -> np.ndarray:
+        """λ's partner (Eq 13): the target-lane follower i watched, else its own-lane leader [local index]."""
+        partner = np.where(is_cav, human.own.leader, -1).astype(np.int64)
+        watcher, follower = watched
+        partner[watcher] = follower
+        return partner
+
+    def _remember(self, time_s: float, road: RoadState, human: HumanDecisions, slots: np.ndarray) -> None:
+        own = human.own
+        self._prev_speed[slots] = road.speed
+        self._prev_lane[slots] = road.lane
+        self._prev_leader[slots] = np.where(own.leader >= 0, slots[np.maximum(own.leader, 0)], -1)
+        self._prev_follower[slots] = np.where(own.follower >= 0, slots[np.maximum(own.follower, 0)], -1)
+        self._prev_follower_gap[slots] = own.follower_gap
+        self._prev_time = time_s
+
+    # ------------------------------------------------------------------ after the controller acted
+    def note_intents(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, lateral: np.ndarray) -> None:
+        """Remember which CAVs try to enter a lane, and their follower there within the scan range.
+
+        A CAV tries when it is on (or MERGER_APPROACH_M before) the acceleration lane, or when it was
+        commanded to change (lateral != 0). The pair is judged at the next step.
+        """
+        merging = is_cav & (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x - MERGER_APPROACH_M)
+        direction = np.where(merging, LEFT, np.where(is_cav, lateral, 0)).astype(np.int64)
+        wants = np.flatnonzero(direction != 0)
+        if not wants.size:
+            self._intents = _Intents.none()
+            return
+        target = road.index.neighbors(road.lane + direction)
+        f = target.follower[wants]
+        ok = (f >= 0) & (target.follower_gap[wants] <= self.params.scan_range_m)
+        w = wants[ok]
+        self._intents = _Intents(slots[w], slots[f[ok]], target.follower_gap[w], road.lane[w] + direction[w])

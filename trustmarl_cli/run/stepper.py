@@ -1,0 +1,339 @@
+"""The episode stepper: one seam between a running SUMO episode and whatever decides for its CAVs.
+
+    stepper.advance()           step SUMO (0.1 s steps) to the next decision step; False when over
+    state = stepper.observe()   read the state, run the human model, observe trust, hand out rewards
+    stepper.apply(actions)      the CAVs' actions plus the human model's decisions, sent to SUMO
+
+`run_episode` drives it with a registered controller; the learners' environment
+drives the same object with policy actions. Every step reads only what must be
+read every step (accelerations for jerk, lanes of vehicles about to merge); the
+full state is read at decision steps, where everything runs vectorized.
+
+Two rates: the human model (MOBIL, yielding), trust observation and the metrics
+that need the full state run every `scenario.decision_interval_s` (1 s by
+default); a controller may ask for decisions more often (`decision_interval_s`
+on the controller, a divisor of the scenario's), and then gets light states
+in between (`TrafficState.human` is None, nothing but its CAVs is commanded).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trustmarl_cli.control.base import Actions, TrafficState
+from trustmarl_cli.errors import SimulationError, SpecError
+from trustmarl_cli.metrics.recorder import VehicleRecorder
+from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
+from trustmarl_cli.metrics.trust_totals import TrustTotals
+from trustmarl_cli.observe.trust_observer import TrustObserver
+from trustmarl_cli.run.fleet import Fleet
+from trustmarl_cli.sim.network import LaneGeometry
+from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
+from trustmarl_cli.sim.session import SumoSession
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.traffic.human_driver import RoadState, human_decisions
+from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.rewards import AgentRewards, agent_rewards
+from trustmarl_cli.trust.update import pairs_in_scan_range
+
+PET_LOOKAROUND_M = 200.0  # neighbours farther than this do not enter the merge PET [m]
+
+
+@dataclass(frozen=True)
+class LaneTable:
+    """Lane id -> corridor lane, corridor x offset and SUMO lane index, as arrays indexed by a lane code."""
+
+    code_of: dict[str, int]
+    corridor: np.ndarray
+    offset: np.ndarray
+    index: np.ndarray
+
+    @staticmethod
+    def build(lanes: dict[str, LaneGeometry]) -> LaneTable:
+        ordered = list(lanes.values())
+        code_of = {lane.lane_id: k for k, lane in enumerate(ordered)}
+        # The last code stands for "not on a known lane" (teleporting, or not yet inserted).
+        corridor = np.array([lane.corridor_lane for lane in ordered] + [-1], dtype=np.int8)
+        offset = np.array([lane.x_offset_m for lane in ordered] + [np.nan])
+        index = np.array([lane.index for lane in ordered] + [-1], dtype=np.int64)
+        return LaneTable(code_of, corridor, offset, index)
+
+    def codes(self, lane_ids: list[str]) -> np.ndarray:
+        unknown = len(self.code_of)
+        get = self.code_of.get
+        return np.fromiter((get(lane, unknown) for lane in lane_ids), dtype=np.int64, count=len(lane_ids))
+
+
+@dataclass
+class EpisodeClock:
+    step_length_s: float
+    warmup_s: float
+    end_of_collection_s: float
+    hard_end_s: float
+    human_every: int  # steps between human-model decisions
+    budget_s: float | None  # simulated-time budget [s]
+    wall_deadline: float | None  # time.monotonic() after which the episode is abandoned
+
+    @staticmethod
+    def for_scenario(scenario: ScenarioSpec, wall_budget_s: float | None) -> EpisodeClock:
+        return EpisodeClock(
+            scenario.step_length_s, scenario.warmup_s, scenario.end_of_collection_s,
+            scenario.end_of_collection_s + scenario.max_drain_s, scenario.decision_every_steps,
+            scenario.sim_time_budget_s, None if wall_budget_s is None else time.monotonic() + wall_budget_s,
+        )
+
+
+@dataclass(frozen=True)
+class MergeEncounter:
+    pet_s: float  # NaN when nobody is near
+    ttc_s: float  # inf when nobody closes in
+    follower_id: str | None
+
+
+def merge_encounter(session: SumoSession, veh_id: str, speed: float) -> MergeEncounter:
+    """PET and TTC with the new leader and follower at the instant of the merge.
+
+    PET is estimated as the time until the new follower reaches the point the
+    merger now occupies, or since the new leader left it, at current speeds
+    (docs/metrics.md): SUMO's SSM device reports no PET for these merges.
+    """
+    pet, ttc, follower_id = np.inf, np.inf, None
+    leader = session.leader(veh_id, PET_LOOKAROUND_M)
+    if leader is not None:
+        leader_speed = session.speeds([leader[0]])[0]
+        pet = min(pet, time_to_reach(leader[1], speed))
+        ttc = min(ttc, closing_ttc(leader[1], speed, leader_speed))
+    follower = session.follower(veh_id, PET_LOOKAROUND_M)
+    if follower is not None:
+        follower_id = follower[0]
+        follower_speed = session.speeds([follower_id])[0]
+        pet = min(pet, time_to_reach(follower[1], follower_speed))
+        ttc = min(ttc, closing_ttc(follower[1], follower_speed, speed))
+    return MergeEncounter(float(pet) if np.isfinite(pet) else np.nan, float(ttc), follower_id)
+
+
+@dataclass
+class MergeWatch:
+    """Ramp vehicles not yet merged: their lane is read every step, so merges are timed to 0.1 s."""
+
+    pending: list[str] = field(default_factory=list)
+
+    def update(self, session: SumoSession, fleet: Fleet, recorder: VehicleRecorder, time_s: float) -> None:
+        if not self.pending:
+            return
+        still = []
+        for veh_id, lane_id in zip(self.pending, session.lanes(self.pending)):
+            slot = fleet.slot_of[veh_id]
+            if lane_id == "merge_0":
+                recorder.record_accel_lane_entry(slot, time_s)
+            merged = lane_id != "merge_0" and lane_id.startswith(("merge_", "exit_", "down_"))
+            if merged:
+                position = session.positions([veh_id])[0] if lane_id.startswith("merge_") else np.nan
+                encounter = merge_encounter(session, veh_id, session.speeds([veh_id])[0])
+                follower_slot = fleet.slot_of.get(encounter.follower_id, -1)
+                style = fleet.plan.traits.style[follower_slot] if follower_slot >= 0 else -1
+                recorder.record_merge(slot, time_s, position, encounter.pet_s, int(style))
+                involved = [slot] if follower_slot < 0 else [slot, follower_slot]
+                recorder.record_ttc(np.array(involved), np.full(len(involved), encounter.ttc_s))
+                fleet.has_merged[slot] = True
+            else:  # still on the ramp or the acceleration lane, or teleporting (lane "")
+                still.append(veh_id)
+        self.pending = still
+
+    def forget(self, arrived: set[str]) -> None:
+        self.pending = [v for v in self.pending if v not in arrived]
+
+
+@dataclass
+class _Decision:
+    """What `observe` read, kept for `apply` (ids and lane codes of the vehicles of the step)."""
+
+    state: TrafficState
+    ids: list[str]
+    code: np.ndarray
+    hold_s: float
+
+
+class EpisodeStepper:
+    """A running episode, advanced decision step by decision step (see the module docstring)."""
+
+    def __init__(self, session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
+                 scenario: ScenarioSpec, clock: EpisodeClock, controller_interval_s: float | None = None):
+        self.session, self.fleet, self.lanes, self.recorder = session, fleet, lanes, recorder
+        self.scenario, self.clock = scenario, clock
+        self.trust_params = TrustParams.for_scenario(scenario)
+        self.observer = TrustObserver(fleet.size, self.trust_params, scenario.trust.evidence)
+        self.totals = TrustTotals(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
+                                  interval_s=scenario.detector_period_s)
+        self.controller_every = self._controller_every(controller_interval_s)
+        self.watch = MergeWatch()
+        self.step_count = 0
+        self.time_s = 0.0
+        self.finished = False
+        self._accel_now = np.zeros(0)
+        self._prev_jerk_sum = np.zeros(fleet.size)
+        self._prev_jerk_count = np.zeros(fleet.size, dtype=np.int64)
+        self._pending: _Decision | None = None
+
+    def _controller_every(self, interval_s: float | None) -> int:
+        human_every = self.clock.human_every
+        if interval_s is None:
+            return human_every
+        every = int(round(interval_s / self.clock.step_length_s))
+        if every < 1 or abs(every * self.clock.step_length_s - interval_s) > 1e-9 or human_every % every:
+            raise SpecError(f"decision_interval_s: a controller's interval {interval_s:g} s must be a whole number of "
+                            f"steps dividing the scenario's {self.scenario.decision_interval_s:g} s")
+        return every
+
+    @property
+    def human_step(self) -> bool:
+        return self.step_count % self.clock.human_every == 0
+
+    # ------------------------------------------------------------------ time
+    def advance(self) -> bool:
+        """Step SUMO to the next decision step; False when the episode is over (collection done or hard end)."""
+        if self.finished:
+            return False
+        clock = self.clock
+        while True:
+            if self.step_count and self.step_count % clock.human_every == 0:
+                if self.time_s >= clock.end_of_collection_s and self._collection_done():
+                    self.finished = True
+                    return False
+            if self.time_s >= clock.hard_end_s and self.step_count:
+                self.finished = True
+                return False
+            self._step_once()
+            if self.step_count % self.controller_every == 0:
+                return True
+
+    def _step_once(self) -> None:
+        session, fleet, clock = self.session, self.fleet, self.clock
+        session.step()
+        self.step_count += 1
+        self.time_s = time_s = self.step_count * clock.step_length_s
+        departed = session.departed()
+        if departed:
+            fleet.add(departed, time_s)
+            session.hand_over_lane_changes(departed)
+            self.watch.pending.extend(v for v in departed if fleet.plan.is_ramp[fleet.slot_of[v]])
+        arrived = session.arrived()
+        if arrived:
+            fleet.remove(arrived)
+            self.watch.forget(set(arrived))
+            self.observer.departed(fleet.slots_of(arrived))
+        self._accel_now = session.accelerations(fleet.active_ids)
+        if fleet.active_ids:
+            self.recorder.record_accelerations(fleet.active_slots, self._accel_now)
+            self.watch.update(session, fleet, self.recorder, time_s)
+        if clock.budget_s is not None and time_s > clock.budget_s:
+            raise SimulationError(f"simulated time budget of {clock.budget_s:g} s exceeded at t={time_s:g} s")
+        if clock.wall_deadline is not None and self.step_count % 1000 == 0 and time.monotonic() > clock.wall_deadline:
+            raise SimulationError(f"wall-clock budget exceeded at simulated t={time_s:g} s")
+
+    def _collection_done(self) -> bool:
+        departs = self.fleet.depart_s[self.fleet.active_slots]
+        return not np.any((departs >= self.clock.warmup_s) & (departs < self.clock.end_of_collection_s))
+
+    # ------------------------------------------------------------------ observe
+    def observe(self) -> TrafficState | None:
+        """The state of every vehicle on a known lane at this decision step; None when there is none."""
+        fleet, lanes, scenario = self.fleet, self.lanes, self.scenario
+        ids, slots, accel_now = fleet.active_ids, fleet.active_slots, self._accel_now
+        self._pending = None
+        if not ids:
+            return None
+        code = lanes.codes(self.session.lanes(ids))
+        on_lane = lanes.corridor[code] >= 0
+        if not on_lane.all():
+            keep = np.flatnonzero(on_lane)
+            ids, slots, code, accel_now = [ids[k] for k in keep], slots[keep], code[keep], accel_now[keep]
+        if not ids:
+            return None
+        corridor = lanes.corridor[code]
+        x = lanes.offset[code] + self.session.positions(ids)
+        speed = self.session.speeds(ids)
+        geometry = scenario.geometry
+        road = RoadState.build(
+            corridor, x, speed, np.full(len(ids), VEHICLE_LENGTH_M),
+            merge_start_x=geometry.merge_position_m,
+            accel_lane_end_x=geometry.merge_position_m + geometry.accel_lane_length_m,
+        )
+        params = fleet.driver_params(slots)
+        is_cav = fleet.plan.is_cav[slots]
+        human = None
+        if self.human_step:
+            self.recorder.record_lanes(slots, corridor)
+            human = human_decisions(road, params)
+            self.recorder.record_ttc(slots, merge_zone_ttc(road, human.own, geometry.merge_exit_length_m))
+            self.recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)
+            observation = self.observer.observe(self.time_s, road, human, accel_now, is_cav, slots)
+            self.totals.add_observations(self.time_s, fleet.plan.traits.style[slots[observation.trusted]],
+                                         observation.role, observation.delta, observation.trust)
+            view, partner, leader_gap = observation.view, observation.partner, human.own.leader_gap
+        else:
+            view = self.observer.view_for(slots)
+            own = road.index.neighbors(road.lane)
+            partner, leader_gap = np.where(is_cav, own.leader, -1), own.leader_gap
+        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap)
+        state = TrafficState(
+            time_s=self.time_s, road=road, params=params, human=human, is_cav=is_cav,
+            is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=view,
+            rewards=rewards, accel=accel_now,
+        )
+        hold = scenario.decision_interval_s if human is not None else self.controller_every * self.clock.step_length_s
+        self._pending = _Decision(state, ids, code, hold)
+        return state
+
+    def _rewards(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, view, partner: np.ndarray,
+                 leader_gap: np.ndarray) -> AgentRewards:
+        """Eqs 7-13 for every vehicle of the step (jerk over the last decision interval); totals for CAVs."""
+        p = self.trust_params
+        jerk_sum, jerk_count = self.recorder.jerk_totals(slots)
+        steps = jerk_count - self._prev_jerk_count[slots]
+        jerk = np.divide(jerk_sum - self._prev_jerk_sum[slots], steps, out=np.zeros(slots.size), where=steps > 0)
+        self._prev_jerk_sum[slots], self._prev_jerk_count[slots] = jerk_sum, jerk_count
+        pair_i, pair_j = pairs_in_scan_range(road.x, is_cav, p.scan_range_m)
+        pair_trust = view.between(pair_i, pair_j)
+        partner_trust = np.full(slots.size, np.nan)
+        has = np.flatnonzero(partner >= 0)
+        partner_trust[has] = view.between(has, partner[has])
+        rewards = agent_rewards(leader_gap, jerk, road.speed, pair_i, pair_j, pair_trust, partner_trust, p)
+        cav = is_cav
+        self.totals.add_rewards(self.time_s, rewards.cooperation_factor[cav], rewards.self_reward[cav],
+                                rewards.cooperative[cav], rewards.total[cav])
+        return rewards
+
+    # ------------------------------------------------------------------ apply
+    def apply(self, actions: Actions | None) -> None:
+        """Send this step's decisions: the human model for every vehicle, `actions` for the CAVs (in CAV order)."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return
+        state = pending.state
+        cav_index = np.flatnonzero(state.is_cav)
+        human = state.human
+        if human is not None:
+            lateral, accel = human.lateral.copy(), human.accel_override.copy()
+        else:  # between human-model steps only the CAVs are commanded
+            lateral, accel = np.zeros(state.road.x.size, dtype=np.int8), np.full(state.road.x.size, np.nan)
+        if actions is not None and cav_index.size:
+            lateral[cav_index] = actions.lateral
+            accel[cav_index] = actions.accel
+            self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
+        if human is not None:
+            self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
+        ids, code = pending.ids, pending.code
+        commanded = human is not None or cav_index.size
+        if not commanded:
+            return
+        changing = np.flatnonzero(lateral != 0)
+        if changing.size:
+            self.session.change_lanes([ids[k] for k in changing], self.lanes.index[code[changing]] + lateral[changing],
+                                      pending.hold_s)
+        sent = np.flatnonzero(~np.isnan(accel))
+        if sent.size:
+            self.session.set_accelerations([ids[k] for k in sent], accel[sent], pending.hold_s)
