@@ -1,0 +1,185 @@
+"""What the four learners share: acting, storing, the update schedule, optimizer steps, target
+updates and state. Each subclass adds its networks and ONE loss function (`update_on`)."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable
+
+import numpy as np
+import torch
+from torch import nn
+
+from trustmarl_cli.learn.config import LearnerConfig, ObservationLayout
+from trustmarl_cli.learn.networks import Actor, State, sample_lateral
+from trustmarl_cli.learn.replay import AgentSteps, ReplayBuffer, RolloutStore
+
+ROLLOUT_AGENTS = 256  # on-policy store: room for this many agents per decision step [-]
+
+
+class Learner:
+    """Parameters shared across agents; one `act` call serves every agent of a decision step.
+
+    Schedule: off-policy learners collect `warmup_steps` decision steps, then earn
+    `updates_per_step` updates per step (`ready()` says when one is due); on-policy ones
+    update once per `rollout_steps` steps.
+    """
+
+    algorithm = ""
+    off_policy = True
+
+    def __init__(self, layout: ObservationLayout, config: LearnerConfig, seed: int):
+        self.layout, self.config, self.seed = layout, config, int(seed)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed)
+            self.actor = Actor(layout.dim, config.hidden)
+            self.build()
+        self.generator = torch.Generator().manual_seed(self.seed)
+        self.rng = np.random.default_rng(self.seed)
+        if self.off_policy:
+            self.buffer = ReplayBuffer(config.replay_capacity, layout.dim, config.max_neighbours)
+        else:
+            self.buffer = RolloutStore(config.rollout_steps * ROLLOUT_AGENTS, layout.dim, config.max_neighbours)
+        self.env_steps = 0  # decision steps stored
+        self.updates = 0  # gradient updates (off-policy) or rollouts trained (on-policy)
+        self._budget = 0.0  # updates earned and not yet made (off-policy)
+        self._rollout_steps = 0  # decision steps in the current rollout (on-policy)
+
+    # --- what subclasses provide -------------------------------------------------------------
+    def build(self) -> None:
+        """Create the critics, targets and optimizers (under the learner's seed)."""
+        raise NotImplementedError
+
+    def modules(self) -> dict[str, nn.Module]:
+        """Every network whose weights a checkpoint holds (the actor included)."""
+        raise NotImplementedError
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        raise NotImplementedError
+
+    def update_on(self, batch) -> dict[str, float]:
+        raise NotImplementedError
+
+    def explore(self, mean: torch.Tensor, log_std: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """Pre-squash exploratory u of the longitudinal head; default: u ~ N(mean, σ)."""
+        return mean + log_std.exp() * torch.randn(mean.shape, generator=generator)
+
+    # --- acting ------------------------------------------------------------------------------
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, mask: np.ndarray, hidden: State | None = None, deterministic: bool = False,
+            generator: torch.Generator | None = None):
+        """One decision for n agents: (lateral_idx int64 [n], accel float32 [n] m/s^2, new_hidden, extras).
+
+        hidden: (h, c) [n, H] carried per agent (None: all zero, a first step); extras["raw_accel"]
+        is the pre-squash u to hand back in `AgentSteps.raw_accel`.
+        """
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        mask_t = torch.as_tensor(np.asarray(mask, dtype=bool))
+        state = self.actor.encoder.zero_state(obs_t.shape[0]) if hidden is None else hidden
+        h, c = self.actor.encoder.step(obs_t, state)
+        logits, mean, log_std = self.actor.heads(h, mask_t)
+        gen = self.generator if generator is None else generator
+        if deterministic:
+            lateral, u = logits.argmax(-1), mean
+        else:
+            lateral, u = sample_lateral(logits, gen), self.explore(mean, log_std, gen)
+        accel = self.config.a_max_mps2 * torch.tanh(u)
+        return lateral.numpy(), accel.numpy(), (h, c), {"raw_accel": u.numpy()}
+
+    # --- storing and the schedule ------------------------------------------------------------
+    def store(self, steps: AgentSteps) -> None:
+        """Record one decision step of every acting agent."""
+        if len(steps.keys):
+            self.buffer.add(steps)
+        self.env_steps += 1
+        if self.off_policy:
+            if self.env_steps > self.config.warmup_steps:
+                self._budget += self.config.updates_per_step
+        else:
+            self._rollout_steps += 1
+
+    def end_episode(self) -> None:
+        """Call between episodes: agent keys do not link across them."""
+        self.buffer.new_episode()
+
+    def ready(self) -> bool:
+        """Whether an update is due now (call `update()` while it is)."""
+        if self.off_policy:
+            return self._budget >= 1.0 and self.buffer.total >= self.config.batch_size
+        return self._rollout_steps >= self.config.rollout_steps and self.buffer.total > self.buffer.since
+
+    def update(self) -> dict[str, float]:
+        """One gradient update (off-policy) or one rollout's updates (on-policy); returns losses etc."""
+        if self.off_policy:
+            stats = self.update_on(self.buffer.sample(self.config.batch_size, self.config.history_k, self.rng))
+            self._budget -= 1.0
+        else:
+            stats = self.update_on(self.buffer)
+            self.buffer.finish()
+            self._rollout_steps = 0
+        self.updates += 1
+        return stats
+
+    # --- shared mechanics --------------------------------------------------------------------
+    def optimizer_step(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor,
+                       params: Iterable[torch.Tensor]) -> None:
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(list(params), self.config.grad_clip)
+        optimizer.step()
+
+    @staticmethod
+    def target_of(module: nn.Module) -> nn.Module:
+        target = copy.deepcopy(module)
+        target.requires_grad_(False)
+        return target
+
+    @torch.no_grad()
+    def polyak(self, target: nn.Module, source: nn.Module) -> None:
+        """θ' <- τ θ + (1 - τ) θ'."""
+        for t, s in zip(target.parameters(), source.parameters()):
+            t.lerp_(s, self.config.tau_polyak)
+
+    # --- state -------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """Network weights only (policy checkpoints)."""
+        return {name: module.state_dict() for name, module in self.modules().items()}
+
+    def load_state_dict(self, state: dict) -> None:
+        for name, module in self.modules().items():
+            module.load_state_dict(state[name])
+
+    def training_state(self) -> dict:
+        """Everything an interrupted training needs to resume bit for bit."""
+        return {
+            "networks": self.state_dict(),
+            "optimizers": {name: opt.state_dict() for name, opt in self.optimizers().items()},
+            "buffer": self.buffer.state_dict(),
+            "counters": {"env_steps": self.env_steps, "updates": self.updates, "budget": self._budget,
+                         "rollout_steps": self._rollout_steps},
+            "torch_generator": self.generator.get_state(),
+            "numpy_rng": _rng_state_to_lists(self.rng.bit_generator.state),
+        }
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["networks"])
+        for name, opt in self.optimizers().items():
+            opt.load_state_dict(state["optimizers"][name])
+        self.buffer.load_state_dict(state["buffer"])
+        counters = state["counters"]
+        self.env_steps, self.updates = int(counters["env_steps"]), int(counters["updates"])
+        self._budget, self._rollout_steps = float(counters["budget"]), int(counters["rollout_steps"])
+        self.generator.set_state(state["torch_generator"])
+        self.rng.bit_generator.state = _rng_state_from_lists(state["numpy_rng"])
+
+
+def _rng_state_to_lists(state: dict) -> dict:
+    """PCG64's 128-bit integers as decimal strings (torch's safe loader takes str, not big ints)."""
+    inner = state["state"]
+    return {"bit_generator": state["bit_generator"], "state": str(inner["state"]), "inc": str(inner["inc"]),
+            "has_uint32": int(state["has_uint32"]), "uinteger": int(state["uinteger"])}
+
+
+def _rng_state_from_lists(saved: dict) -> dict:
+    return {"bit_generator": saved["bit_generator"], "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
+            "has_uint32": saved["has_uint32"], "uinteger": saved["uinteger"]}

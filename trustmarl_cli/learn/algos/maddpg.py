@@ -1,0 +1,79 @@
+"""MADDPG (Lowe et al. 2017): deterministic actor with a centralized critic, parameters shared
+across CAVs. The lateral action goes through a straight-through Gumbel-softmax (as in Lowe 2017's
+discrete tasks); the longitudinal one is a_max tanh(μ) with Gaussian exploration noise. Ours: twin
+critics with the minimum in the target (clipped double-Q, Fujimoto 2018) instead of one critic.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from trustmarl_cli.learn.algos.base import Learner
+from trustmarl_cli.learn.networks import QCritic, gumbel_softmax_hard
+from trustmarl_cli.learn.replay import Batch
+
+ACTION_REGULARIZER = 1e-3  # weight of μ² in the actor loss (the MADDPG reference code's 1e-3) [-]
+
+
+class MADDPG(Learner):
+    algorithm = "maddpg"
+    off_policy = True
+
+    def build(self) -> None:
+        cfg, dim = self.config, self.layout.dim
+        self.critics = nn.ModuleList([QCritic(dim, cfg.hidden, cfg.a_max_mps2) for _ in range(2)])
+        self.target_critics = self.target_of(self.critics)
+        self.target_actor = self.target_of(self.actor)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
+        self.critic_opt = torch.optim.Adam(self.critics.parameters(), lr=cfg.lr)
+
+    def modules(self):
+        return {"actor": self.actor, "target_actor": self.target_actor, "critics": self.critics,
+                "target_critics": self.target_critics}
+
+    def optimizers(self):
+        return {"actor": self.actor_opt, "critic": self.critic_opt}
+
+    def explore(self, mean, log_std, generator):
+        """u such that a_max tanh(u) = clip(a_max tanh(μ) + N(0, (σ_e a_max)²), ±a_max)."""
+        a_max = self.config.a_max_mps2
+        noisy = a_max * torch.tanh(mean) + self.config.exploration_noise * a_max * torch.randn(
+            mean.shape, generator=generator)
+        return torch.atanh((noisy / a_max).clamp(-1.0 + 1e-6, 1.0 - 1e-6))
+
+    def update_on(self, b: Batch) -> dict[str, float]:
+        cfg, a_max, gen = self.config, self.config.a_max_mps2, self.generator
+
+        # 1. Target (Lowe Eq 6): y = r + γ(1 - d) min_i Q'_i(s', μ'(s')), μ' the target actor.
+        with torch.no_grad():
+            logits, mean, _ = self.target_actor(b.next_window, b.next_valid, b.next_mask)
+            lateral_next = gumbel_softmax_hard(logits, cfg.gumbel_temperature, gen)
+            q_next = torch.min(*[
+                t.head(t.features(b.next_window, b.next_valid, b.next_nb_obs, b.next_nb_lateral,
+                                  b.next_nb_accel, b.next_nb_mask), a_max * torch.tanh(mean))
+                for t in self.target_critics
+            ])
+            y = b.reward + cfg.gamma * (1.0 - b.done) * (q_next * lateral_next).sum(-1)
+
+        # 2. Critics (Lowe Eq 6): regress Q_i(s, a) on y at the action taken.
+        features = [c.features(b.window, b.valid, b.nb_obs, b.nb_lateral, b.nb_accel, b.nb_mask)
+                    for c in self.critics]
+        q_taken = [c.head(f, b.accel).gather(1, b.lateral.unsqueeze(1)).squeeze(1)
+                   for c, f in zip(self.critics, features)]
+        critic_loss = sum(F.mse_loss(q, y) for q in q_taken)
+        self.optimizer_step(self.critic_opt, critic_loss, self.critics.parameters())
+
+        # 3. Actor (Lowe Eq 5): ascend Q_1(s, μ(s)) through the Gumbel-softmax one-hot and tanh(μ).
+        logits, mean, _ = self.actor(b.window, b.valid, b.mask)
+        lateral = gumbel_softmax_hard(logits, cfg.gumbel_temperature, gen)
+        q = self.critics[0].head(features[0].detach(), a_max * torch.tanh(mean))
+        actor_loss = -(q * lateral).sum(-1).mean() + ACTION_REGULARIZER * (mean ** 2).mean()
+        self.optimizer_step(self.actor_opt, actor_loss, self.actor.parameters())
+
+        # 4. Targets follow by Polyak averaging.
+        self.polyak(self.target_critics, self.critics)
+        self.polyak(self.target_actor, self.actor)
+        return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()),
+                "q_mean": float(q_taken[0].mean().detach())}
