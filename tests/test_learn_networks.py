@@ -1,0 +1,70 @@
+"""The encoder's two uses agree, short histories pad correctly, inference is deterministic."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from learn_toy import TOY_CONFIG, TOY_LAYOUT
+
+from trustmarl_cli.learn.algos import build_learner
+from trustmarl_cli.learn.networks import Encoder
+from trustmarl_cli.learn.replay import AgentSteps, ReplayBuffer
+
+
+def test_window_with_a_short_history_equals_the_recurrent_steps():
+    torch.manual_seed(0)
+    enc = Encoder(5, 8)
+    seq = torch.randn(3, 5)  # a vehicle that has made 3 decisions
+    state = enc.zero_state(1)
+    for t in range(3):
+        state = enc.step(seq[t : t + 1], state)
+    window = torch.cat([torch.randn(2, 5), seq]).unsqueeze(0)  # k = 5, two padded rows (garbage)
+    valid = torch.tensor([[False, False, True, True, True]])
+    assert torch.allclose(enc(window, valid), state[0], atol=1e-6)
+    # and the padding is not ignored by accident: dropping the mask changes the encoding
+    assert not torch.allclose(enc(window, torch.ones_like(valid)), state[0], atol=1e-4)
+
+
+def _steps(keys, value, done=None, nb=None):
+    n = len(keys)
+    return AgentSteps(keys=keys, obs=np.full((n, 2), value, np.float32), mask=np.ones((n, 3), bool),
+                      lateral=np.zeros(n, int), accel=np.full(n, value, np.float32),
+                      raw_accel=np.zeros(n, np.float32), reward=np.full(n, value, np.float32),
+                      done=np.zeros(n, bool) if done is None else np.asarray(done),
+                      neighbours=np.full((n, 2), -1) if nb is None else np.asarray(nb))
+
+
+def test_replay_walks_back_along_one_agent_and_pads_short_histories():
+    buf = ReplayBuffer(100, obs_dim=2, max_neighbours=2)
+    buf.add(_steps(["a"], 1.0))
+    buf.add(_steps(["a", "b"], 2.0, nb=[[1, -1], [0, -1]]))
+    buf.add(_steps(["b", "a"], 3.0, done=[True, False]))
+    b = buf.batch(np.array([1]), k=3)  # agent a at step 2
+    assert b.valid.tolist() == [[False, True, True]]
+    assert b.window[0, :, 0].tolist() == [0.0, 1.0, 2.0]
+    assert b.next_window[0, :, 0].tolist() == [1.0, 2.0, 3.0]
+    assert b.nb_mask.tolist() == [[True, False]] and b.nb_accel[0, 0] == 2.0  # b's action at step 2
+    # a's step 3 has no successor: not trainable; b's step 3 is terminal: trainable
+    assert buf.trainable().tolist() == [0, 1, 2, 3]
+    assert buf.nbytes_per_transition == 4 * 2 + 3 + 1 + 12 + 1 + 16 + 16
+
+
+def test_replay_keys_do_not_link_across_episodes():
+    buf = ReplayBuffer(100, obs_dim=2, max_neighbours=2)
+    buf.add(_steps([7], 1.0))
+    buf.new_episode()
+    buf.add(_steps([7], 2.0))
+    assert buf.prev[1] == -1 and buf.trainable().size == 0
+
+
+def test_inference_is_deterministic_under_a_seed():
+    obs = np.random.default_rng(0).normal(size=(6, TOY_LAYOUT.dim)).astype(np.float32)
+    mask = np.ones((6, 3), bool)
+    mask[:, 2] = False
+    outs = []
+    for _ in range(2):
+        learner = build_learner("masac", TOY_LAYOUT, TOY_CONFIG, seed=3)
+        outs.append(learner.act(obs, mask, generator=torch.Generator().manual_seed(5)))
+    assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
+    assert (outs[0][0] != 2).all()  # the masked action is never drawn
+    assert np.all(np.abs(outs[0][1]) <= TOY_CONFIG.a_max_mps2)
