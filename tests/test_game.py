@@ -165,7 +165,8 @@ def test_cavs_use_design_probabilities_whatever_the_trust():
 # --- physics of the strategies -------------------------------------------------
 
 def test_outcomes_flag_unsafe_merges_only():
-    out = predict_outcomes(situation(3, rear_gap_m=np.array([5.0, 30.0, INF])))
+    # 45 m behind at 8 m/s closing: safe (time gap >= 1 s, TTC >= 1.5 s over the horizon) unless it accelerates
+    out = predict_outcomes(situation(3, rear_gap_m=np.array([5.0, 45.0, INF])))
     assert out.conflict[:, :, EGO_KEEP].sum() == 0
     np.testing.assert_array_equal(out.conflict[0, :, EGO_CHANGE], [True, True, True, True])
     np.testing.assert_array_equal(out.conflict[1, :, EGO_CHANGE], [True, False, False, False])  # accelerating closes it
@@ -179,7 +180,7 @@ def test_cooperative_payoffs_exclude_infeasible_lane_change_of_follower():
 
 
 def test_trust_in_a_human_follower_flips_the_merge():
-    sit = situation(2)
+    sit = situation(2, rear_gap_m=45.0)
     for reading in ("as_printed", "expected"):
         d = solve_lane_change_games(sit, np.array([0.0, 1.0]), np.array([False, False]),
                                     params=GameParams(noncoop_payoff=reading))

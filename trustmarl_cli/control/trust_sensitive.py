@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.game_theory import (
+from trustmarl_cli.control.lane_change_games import (
     CAV_MAX_DECEL,
-    GAME_PARAMS,
+    GameSetup,
     apply_ego_decisions,
     apply_follower_responses,
     find_lane_change_games,
@@ -44,21 +44,20 @@ from trustmarl_cli.traffic.human_driver import (
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import cooperation_factor
 
-TRUST = TrustParams()
 HEADWAY_GAIN_S = 0.6  # extra time headway behind a leader of trust 0 (T(0) and above: none) [s]
 MIN_YIELD_DECEL = 0.5  # yielding braking cap at T = τ (λ = 0); it grows to CAV_MAX_DECEL at T = 1 [m/s^2]
 YIELD_AHEAD_MIN_M = 10.0  # a merger must be this far ahead to be yielded to, as the 'normal' human model does [m]
 OVERRIDE_MARGIN = 0.05  # a trust headway changes the command only when it brakes this much more than IDM [m/s^2]
 
 
-def trust_headway(trust, nominal_s: float = idm.TIME_HEADWAY, gain_s: float = HEADWAY_GAIN_S,
-                  initial_trust: float = TRUST.initial_trust) -> np.ndarray:
+def trust_headway(trust, initial_trust: float, nominal_s: float = idm.TIME_HEADWAY,
+                  gain_s: float = HEADWAY_GAIN_S) -> np.ndarray:
     """Time headway behind a leader of trust T: nominal for T >= T(0), + gain_s at T = 0, linear between [s]."""
     distrust = np.clip((initial_trust - np.asarray(trust, dtype=float)) / initial_trust, 0.0, 1.0)
     return nominal_s + gain_s * distrust
 
 
-def yield_decel_cap(trust, tau: float = TRUST.tau) -> np.ndarray:
+def yield_decel_cap(trust, tau: float) -> np.ndarray:
     """Strongest braking a CAV accepts to let a merger in: MIN_YIELD_DECEL at τ to CAV_MAX_DECEL at 1 [m/s^2]."""
     return MIN_YIELD_DECEL + (CAV_MAX_DECEL - MIN_YIELD_DECEL) * cooperation_factor(trust, tau)
 
@@ -66,50 +65,56 @@ def yield_decel_cap(trust, tau: float = TRUST.tau) -> np.ndarray:
 class _NoTrust:
     """Stand-in view when a state carries no trust (hand-built states): everyone at T(0)."""
 
-    tau = TRUST.tau
+    def __init__(self, params: TrustParams):
+        self.tau, self.initial_trust = params.tau, params.initial_trust
 
     def between(self, i, j) -> np.ndarray:
-        return np.full(np.asarray(i).shape, TRUST.initial_trust)
+        return np.full(np.asarray(i).shape, self.initial_trust)
 
 
 class TrustSensitiveController:
     """Trust-typed games, trust-scaled headway and trust-gated yielding (ref [59])."""
 
+    def __init__(self) -> None:
+        self.reset(0, ScenarioSpec())
+
     def reset(self, seed: int, scenario: ScenarioSpec) -> None:
-        pass
+        self.setup = GameSetup.for_scenario(scenario)
+        self.trust_params = TrustParams.for_scenario(scenario)
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
-        trust = state.trust if state.trust is not None else _NoTrust()
+        trust = state.trust if state.trust is not None else _NoTrust(self.trust_params)
         n = state.road.x.size
         accel = np.full(n, np.nan)
         lateral = np.zeros(n, dtype=np.int8)
-        self._keep_distance(state, trust, cav_index, accel)
+        self._keep_distance(state, trust, cav_index, accel, self.setup.scan_range_m)
         self._yield_to_mergers(state, trust, cav_index, accel)
-        games = find_lane_change_games(state, cav_index)
+        games = find_lane_change_games(state, cav_index, self.setup)
         decision = None
         if games is not None:
             partner = games.has_partner
             f = np.maximum(games.follower, 0)
             partner_cav = partner & state.is_cav[f]
-            t_ij = np.where(partner, trust.between(games.ego, f), TRUST.initial_trust)
+            t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
             t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
-            decision = solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, GAME_PARAMS, trust.tau)
-            apply_ego_decisions(state, games, decision, lateral)
-            apply_follower_responses(state, games, decision, state.is_cav, accel, lateral)
+            decision = solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, self.setup.params, trust.tau)
+            apply_ego_decisions(state, games, decision, self.setup, accel, lateral)
+            apply_follower_responses(state, games, decision, self.setup, accel, lateral)
         n_games, n_coop = game_counts(games, decision)
         return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
                        n_cooperative_games=n_coop)
 
     @staticmethod
-    def _keep_distance(state: TrafficState, trust, cav_index: np.ndarray, accel: np.ndarray) -> None:
+    def _keep_distance(state: TrafficState, trust, cav_index: np.ndarray, accel: np.ndarray,
+                       scan_range_m: float) -> None:
         """IDM with a trust-scaled headway behind distrusted leaders within the scan range."""
         road, own = state.road, state.human.own
         leader = own.leader[cav_index]
-        near = (leader >= 0) & (own.leader_gap[cav_index] <= TRUST.scan_range_m)
+        near = (leader >= 0) & (own.leader_gap[cav_index] <= scan_range_m)
         i, j = cav_index[near], leader[near]
         if not i.size:
             return
-        headway = trust_headway(trust.between(i, j))
+        headway = trust_headway(trust.between(i, j), trust.initial_trust)
         distrusted = headway > idm.TIME_HEADWAY
         i, j, headway = i[distrusted], j[distrusted], headway[distrusted]
         if not i.size:
@@ -149,7 +154,7 @@ class TrustSensitiveController:
         i, j, t = i[trusted], j[trusted], t[trusted]
         gap = np.maximum(road.x[j] - road.length[j] - road.x[i], idm.MIN_SPACING)
         virtual = idm.idm_acceleration(road.speed[i], gap, road.speed[j])
-        yield_accel = np.maximum(virtual, -yield_decel_cap(t))
+        yield_accel = np.maximum(virtual, -yield_decel_cap(t, trust.tau))
         # Only where the merger binds: braking for the real leader stays SUMO's, uncapped and every step.
         binding = yield_accel < state.human.car_following_accel[i]
         accel[i[binding]] = np.fmin(accel[i[binding]], yield_accel[binding])

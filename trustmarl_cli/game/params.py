@@ -32,14 +32,17 @@ class GameParams:
     """Prediction horizon over which each strategy's acceleration is held [s]."""
     accel_mps2: float = 1.0
     """Acceleration of the 'accelerate' strategy and the ego's cap (IDM a, Table 2) [m/s^2]."""
-    decel_mps2: float = 1.5
-    """Deceleration of the 'decelerate' strategy and the ego's planned cap (IDM b, Table 2) [m/s^2]."""
+    decel_mps2: float = 1.0
+    """Deceleration of the 'decelerate' strategy and the ego's planned cap: the strongest braking a CAV
+    commands (control.lane_change_games.CAV_MAX_DECEL), so plan and execution agree [m/s^2]."""
     emergency_decel_mps2: float = 4.0
     """Braking forced on a player when the merge turns out unsafe (MOBIL b_safe, Table 2) [m/s^2]."""
     min_gap_m: float = 2.0
     """Standstill gap a merge must keep (IDM s0, Table 2) [m]."""
-    accepted_time_gap_s: float = 0.5
-    """Time gap a merge must keep on top of min_gap_m, front and rear [s]."""
+    accepted_time_gap_s: float = 1.0
+    """Time gap a merge must keep on top of min_gap_m, front and rear: the scenario's pet_conflict_s [s]."""
+    min_ttc_s: float = 1.5
+    """Time to collision a merge must keep, front and rear: the scenario's ttc_conflict_s [s]."""
     v_desired_mps: float = 30.0
     """Desired speed both players aim for (Table 2) [m/s]."""
     lookahead_m: float = 100.0
@@ -85,7 +88,7 @@ class GameParams:
             if getattr(self, name) < 0.0:
                 problems.append(f"{name}: must be >= 0")
         for name in ("horizon_s", "accel_mps2", "decel_mps2", "emergency_decel_mps2", "v_desired_mps",
-                     "lookahead_m", "urgency_range_m"):
+                     "lookahead_m", "urgency_range_m", "min_ttc_s"):
             if getattr(self, name) <= 0.0:
                 problems.append(f"{name}: must be > 0")
         for name in ("cav_p", "cav_q", "aggressive_p", "aggressive_q", "yielding_p", "yielding_q"):

@@ -126,27 +126,39 @@ def planned_ego_accel(sit: LaneChangeSituation, params: GameParams, v_target_lan
 
 
 def front_is_safe(sit: LaneChangeSituation, params: GameParams, a_ego_change) -> np.ndarray:
-    """(N,) whether the gap to the target-lane leader stays >= s0 + t_gap v_ego over [0, H]."""
-    v_e, t_gap = sit.ego_speed_mps, params.accepted_time_gap_s
+    """(N,) whether, over [0, H], the target-lane leader stays at least s0 + t_gap v_ego ahead and the
+    time to collision with it (bumper gap beyond s0 over the closing speed) stays >= min_ttc_s.
+
+    These are the merge's time-gap (PET proxy) and TTC conflict tests of docs/metrics.md, at the
+    planned acceleration: a change that passes cannot be counted as a conflict with this leader.
+    """
+    v_e, t_gap, ttc = sit.ego_speed_mps, params.accepted_time_gap_s, params.min_ttc_s
     no_leader = np.isinf(sit.target_front_gap_m)
     g = np.where(no_leader, 1.0e9, sit.target_front_gap_m)
     v_l = np.where(no_leader, v_e, sit.target_leader_speed_mps)
-    margin = min_quadratic_on_horizon(
-        g - params.min_gap_m - t_gap * v_e, v_l - v_e - t_gap * a_ego_change, -0.5 * a_ego_change, params.horizon_s
-    )
-    return no_leader | (margin >= 0.0)
+    a = a_ego_change
+    h = params.horizon_s
+    gap_margin = min_quadratic_on_horizon(g - params.min_gap_m - t_gap * v_e, v_l - v_e - t_gap * a, -0.5 * a, h)
+    ttc_margin = min_quadratic_on_horizon(g - params.min_gap_m - ttc * (v_e - v_l), v_l - v_e - ttc * a, -0.5 * a, h)
+    return no_leader | ((gap_margin >= 0.0) & (ttc_margin >= 0.0))
 
 
 def rear_is_safe(sit: LaneChangeSituation, params: GameParams, a_ego_change, a_follower) -> np.ndarray:
-    """(N, 4) whether the follower's gap behind the ego stays >= s0 + t_gap v_follower over [0, H]."""
-    v_e, v_f, t_gap = sit.ego_speed_mps[:, None], sit.follower_speed_mps[:, None], params.accepted_time_gap_s
+    """(N, 4) whether, over [0, H], the follower stays at least s0 + t_gap v_follower behind the ego and
+    its time to collision with the ego stays >= min_ttc_s (the metric's conflict tests, front_is_safe)."""
+    v_e, v_f = sit.ego_speed_mps[:, None], sit.follower_speed_mps[:, None]
+    t_gap, ttc = params.accepted_time_gap_s, params.min_ttc_s
     no_follower = np.isinf(sit.rear_gap_m)[:, None]
     g = np.where(no_follower, 1.0e9, sit.rear_gap_m[:, None])
     a_e = a_ego_change[:, None]
-    margin = min_quadratic_on_horizon(
-        g - params.min_gap_m - t_gap * v_f, v_e - v_f - t_gap * a_follower, 0.5 * (a_e - a_follower), params.horizon_s
+    h = params.horizon_s
+    gap_margin = min_quadratic_on_horizon(
+        g - params.min_gap_m - t_gap * v_f, v_e - v_f - t_gap * a_follower, 0.5 * (a_e - a_follower), h
     )
-    return no_follower | (margin >= 0.0)
+    ttc_margin = min_quadratic_on_horizon(
+        g - params.min_gap_m - ttc * (v_f - v_e), v_e - v_f - ttc * (a_follower - a_e), 0.5 * (a_e - a_follower), h
+    )
+    return no_follower | ((gap_margin >= 0.0) & (ttc_margin >= 0.0))
 
 
 def predict_outcomes(sit: LaneChangeSituation, params: GameParams = GameParams()) -> Outcomes:

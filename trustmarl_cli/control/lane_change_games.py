@@ -1,0 +1,228 @@
+"""The lane-change games of Section 4.3 inside the episode, shared by `game-theory` and `trust-sensitive-hv`.
+
+1. Egos: CAVs on the acceleration lane (mandatory), ramp CAVs inside the
+   control zone upstream of it (the same zone `rule-based` sequences: the game
+   starts there, so the follower can open the gap before the ego arrives), and
+   CAVs that MOBIL (nominal) wants to move (discretionary).
+2. Partner: the follower within the scan range in the target lane (for a ramp
+   CAV, the right mainline lane projected onto the corridor axis).
+3. Every margin the game plans with is the conflict metric's: a change is made
+   only where the time gap (PET proxy) and TTC to the new leader and follower
+   stay above the scenario's `pet_conflict_s` and `ttc_conflict_s` at the
+   planned accelerations (`game.situation.front_is_safe`, `rear_is_safe`).
+4. Plan and execution agree: the game plans braking at most CAV_MAX_DECEL, the
+   strongest braking a CAV commands, and the ego's planned acceleration is sent
+   with the follower's response, where it binds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.game import ACCELERATE, CHANGE_LANE, DECELERATE, KEEP, GameDecision, GameParams, LaneChangeSituation
+from trustmarl_cli.game.situation import front_is_safe, lane_speed, planned_ego_accel, rear_is_safe
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.traffic import idm, mobil
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT,
+    LEFT_LANE,
+    RIGHT,
+    RIGHT_LANE,
+    lane_change_allowed,
+    leader_speed,
+)
+from trustmarl_cli.traffic.neighbors import LaneNeighbors
+
+# Below the 1.5 m/s^2 that SUMO allows every vType (Table 2 b): a CAV braking at b to a stop beside a merger
+# stuck at the lane end was rear-ended by IDM followers that could brake no harder. SUMO's safe speed
+# (speedMode 31) still brakes harder where the real leader asks for it.
+CAV_MAX_DECEL = 1.0  # strongest braking a CAV commands to open or keep a gap [m/s^2]
+CONTROL_ZONE_M = 300.0  # ramp CAVs this far before the acceleration lane start playing (rule-based's zone) [m]
+
+
+@dataclass(frozen=True)
+class GameSetup:
+    """Everything the games read from the scenario (`reset(seed, scenario)`), never from module defaults."""
+
+    params: GameParams
+    scan_range_m: float
+    control_zone_m: float = CONTROL_ZONE_M
+    max_decel_mps2: float = CAV_MAX_DECEL
+
+    @staticmethod
+    def for_scenario(scenario: ScenarioSpec) -> GameSetup:
+        params = replace(GameParams(), accepted_time_gap_s=scenario.pet_conflict_s, min_ttc_s=scenario.ttc_conflict_s,
+                         decel_mps2=CAV_MAX_DECEL, lookahead_m=scenario.cav_scan_range_m)
+        return GameSetup(params, scenario.cav_scan_range_m)
+
+
+@dataclass(frozen=True)
+class LaneChangeGames:
+    """The games of one decision step: one row per ego (indices into the state arrays)."""
+
+    ego: np.ndarray
+    direction: np.ndarray  # LEFT or RIGHT
+    can_change_now: np.ndarray  # False for ramp CAVs still upstream of the acceleration lane
+    follower: np.ndarray  # the partner, -1 when no follower within the scan range
+    situation: LaneChangeSituation
+    target: LaneNeighbors  # neighbours of every vehicle in its ego target lane (own lane for non-egos)
+
+    @property
+    def has_partner(self) -> np.ndarray:
+        return self.follower >= 0
+
+
+def _follower_escape(road, follower: np.ndarray, is_cav_follower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(direction, feasible) of each follower moving to its other mainline lane, safe now (Eq 4 and s0)."""
+    away = np.where(road.lane[follower] == RIGHT_LANE, LEFT, RIGHT)
+    lanes = road.lane.copy()
+    lanes[follower] = road.lane[follower] + away
+    aside = road.index.neighbors(lanes)
+    nf = np.maximum(aside.follower[follower], 0)
+    new_follower = idm.idm_acceleration(road.speed[nf], aside.follower_gap[follower], road.speed[follower])
+    safe = (aside.leader_gap[follower] > idm.MIN_GAP) & (aside.follower_gap[follower] > idm.MIN_GAP) & (
+        (aside.follower[follower] < 0) | mobil.is_safe(new_follower))
+    on_mainline = np.isin(road.lane[follower], (RIGHT_LANE, LEFT_LANE))
+    return away, safe & on_mainline & is_cav_follower
+
+
+def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: GameSetup) -> LaneChangeGames | None:
+    """Egos and their target-lane followers (see the module docstring); None if no ego."""
+    road, n = state.road, state.road.x.size
+    cav = np.zeros(n, dtype=bool)
+    cav[cav_index] = True
+    merging = cav & (road.lane == ACCEL_LANE) & lane_change_allowed(road, LEFT)
+    approaching = cav & (road.lane == ACCEL_LANE) & ~merging & (road.x >= road.merge_start_x - setup.control_zone_m) & (
+        road.x < road.merge_start_x)
+    direction = np.where(merging | approaching, LEFT, np.where(cav, state.human.lateral, 0)).astype(np.int64)
+    ego = np.flatnonzero(direction != 0)
+    if not ego.size:
+        return None
+    target = road.index.neighbors(road.lane + direction)
+    own = state.human.own
+    f = target.follower[ego]
+    near = (f >= 0) & (target.follower_gap[ego] <= setup.scan_range_m)
+    follower = np.where(near, f, -1)
+    fs = np.maximum(follower, 0)
+    _, escapes = _follower_escape(road, fs, near & state.is_cav[fs])
+    tl, cl = target.leader[ego], own.leader[ego]
+    speed = road.speed
+    mandatory = merging[ego] | approaching[ego]
+    sit = LaneChangeSituation(
+        ego_speed_mps=speed[ego],
+        follower_speed_mps=np.where(near, speed[fs], speed[ego]),
+        rear_gap_m=np.where(near, target.follower_gap[ego], np.inf),
+        target_front_gap_m=target.leader_gap[ego],
+        target_leader_speed_mps=leader_speed(road, tl),
+        current_front_gap_m=own.leader_gap[ego],
+        current_leader_speed_mps=leader_speed(road, cl),
+        mandatory=mandatory,
+        distance_to_lane_end_m=np.where(mandatory, road.accel_lane_end_x - road.x[ego], np.inf),
+        follower_can_change=escapes,  # Table 1's 'change lane' row only where the follower can do it now
+    )
+    return LaneChangeGames(ego, direction[ego], ~approaching[ego], follower, sit, target)
+
+
+def planned_accelerations(games: LaneChangeGames, params: GameParams) -> tuple[np.ndarray, np.ndarray]:
+    """(change, keep) acceleration the game plans for each ego (`game.situation.planned_ego_accel`) [m/s^2]."""
+    sit = games.situation
+    v_target = lane_speed(sit.target_front_gap_m, sit.target_leader_speed_mps, params)
+    v_current = lane_speed(sit.current_front_gap_m, sit.current_leader_speed_mps, params)
+    return planned_ego_accel(sit, params, v_target, v_current)
+
+
+def follower_planned_accel(games: LaneChangeGames, decision: GameDecision, is_cav: np.ndarray,
+                           params: GameParams) -> np.ndarray:
+    """Acceleration of each ego's follower under its game response; a human is assumed to keep its speed [m/s^2]."""
+    response = decision.follower_response
+    plan = np.where(response == ACCELERATE, params.accel_mps2, np.where(response == DECELERATE, -params.decel_mps2, 0.0))
+    return np.where(games.has_partner & is_cav[np.maximum(games.follower, 0)], plan, 0.0)
+
+
+def change_is_safe(state: TrafficState, games: LaneChangeGames, a_change: np.ndarray, a_follower: np.ndarray,
+                   params: GameParams) -> np.ndarray:
+    """The metric's margins front and rear at the planned accelerations, plus MOBIL's safety criterion (Eq 4)."""
+    road, ego, target = state.road, games.ego, games.target
+    sit = games.situation
+    front = front_is_safe(sit, params, a_change)
+    rear = rear_is_safe(sit, params, a_change, a_follower[:, None])[:, 0]
+    f = target.follower[ego]
+    fs = np.maximum(f, 0)
+    new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[ego], road.speed[ego])
+    mobil_ok = (f < 0) | ((target.follower_gap[ego] > idm.MIN_GAP) & mobil.is_safe(new_follower))
+    return front & rear & mobil_ok & (target.leader_gap[ego] > idm.MIN_GAP)
+
+
+def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,
+                        accel: np.ndarray, lateral: np.ndarray) -> None:
+    """Egos change where the game says so and the margins hold; each ego's planned acceleration is sent.
+
+    An ego that changes (or, upstream, aims for the gap) drives the game's change plan; one that keeps
+    its lane drives the keep plan. Either is sent only where it brakes more than SUMO's IDM would,
+    capped at the CAV braking limit; elsewhere SUMO's IDM stays in charge (NaN).
+    """
+    params = setup.params
+    a_change, a_keep = planned_accelerations(games, params)
+    a_follower = follower_planned_accel(games, decision, state.is_cav, params)
+    safe = change_is_safe(state, games, a_change, a_follower, params)
+    go = decision.ego_changes & safe & games.can_change_now
+    lateral[games.ego] = np.where(go, games.direction, 0)
+    aims = decision.ego_changes & (go | ~games.can_change_now)
+    planned = np.maximum(np.where(aims, a_change, a_keep), -setup.max_decel_mps2)
+    binding = planned < state.human.car_following_accel[games.ego]
+    e = games.ego[binding]
+    accel[e] = np.fmin(accel[e], planned[binding])
+
+
+def _gap_creation(state: TrafficState, follower: np.ndarray, ego: np.ndarray, max_decel: float) -> np.ndarray:
+    """Follow the ego as a virtual leader (nominal IDM), braking at most `max_decel` [m/s^2].
+
+    NaN where the real leader asks for more braking than the ego does: then SUMO's IDM, updated every
+    step, stays in charge instead of a value held for a whole decision interval (and never capped).
+    """
+    road = state.road
+    gap = np.maximum(road.x[ego] - road.length[ego] - road.x[follower], idm.MIN_SPACING)
+    virtual = np.maximum(idm.idm_acceleration(road.speed[follower], gap, road.speed[ego]), -max_decel)
+    return np.where(virtual < state.human.car_following_accel[follower], virtual, np.nan)
+
+
+def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,
+                             accel: np.ndarray, lateral: np.ndarray) -> None:
+    """CAV followers carry out their game response (Table 1 rows); several games: the most cautious one."""
+    mine = games.has_partner & state.is_cav[np.maximum(games.follower, 0)]
+    if not mine.any():
+        return
+    road = state.road
+    f, e, response = games.follower[mine], games.ego[mine], decision.follower_response[mine]
+    want = np.full(f.size, np.nan)
+    # KEEP holds the speed: it only suppresses acceleration; braking for the real leader stays SUMO's.
+    keeps = response == KEEP
+    want[keeps] = np.where(state.human.car_following_accel[f[keeps]] > 0.0, 0.0, np.nan)
+    slows = (response == DECELERATE) | (response == CHANGE_LANE)
+    want[slows] = _gap_creation(state, f[slows], e[slows], setup.max_decel_mps2)
+    moves = response == CHANGE_LANE
+    if moves.any():
+        fm = f[moves]
+        away, feasible = _follower_escape(road, fm, np.ones(fm.size, dtype=bool))
+        feasible &= lateral[fm] == 0
+        lateral[fm[feasible]] = away[feasible]
+    # ACCELERATE leaves SUMO's IDM in charge (NaN), overriding any yielding of the base behaviour
+    accel[f[response == ACCELERATE]] = np.nan
+    cautious = ~np.isnan(want)
+    if cautious.any():
+        floor = np.full(road.x.size, np.inf)
+        np.minimum.at(floor, f[cautious], want[cautious])
+        hit = np.isfinite(floor)
+        accel[hit] = np.fmin(accel[hit], floor[hit])
+
+
+def game_counts(games: LaneChangeGames | None, decision: GameDecision | None) -> tuple[int, int]:
+    """(games played, cooperative ones): only egos with a partner within the scan range play."""
+    if games is None:
+        return 0, 0
+    played = games.has_partner
+    return int(played.sum()), int((decision.cooperative & played).sum())
