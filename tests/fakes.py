@@ -72,7 +72,8 @@ def _row(schema: pa.Schema, job_id: str, value: float, **given) -> dict:
 def fake_tables(job: JobSpec, n_vehicles: int = 3, value: float = 1.0) -> dict[str, pa.Table]:
     """Schema-conforming episodes, vehicles, flows and trust tables for one job."""
     job_id = job.job_id
-    episodes = [_row(EPISODES_SCHEMA, job_id, value, scenario_hash=job.scenario_hash, code_version=job.code_version)]
+    episodes = [_row(EPISODES_SCHEMA, job_id, value, scenario_hash=job.scenario_hash, code_version=job.code_version,
+                     n_vehicles=n_vehicles, n_vehicles_hv=n_vehicles, n_vehicles_cav=0)]
     vehicles = [_row(VEHICLES_SCHEMA, job_id, value, vehicle_id=f"v{i}") for i in range(n_vehicles)]
     flows = [_row(FLOWS_SCHEMA, job_id, value, begin_s=60.0 * i, end_s=60.0 * (i + 1)) for i in range(2)]
     trust = [_row(TRUST_SCHEMA, job_id, value, begin_s=60.0 * i, end_s=60.0 * (i + 1)) for i in range(2)]

@@ -21,10 +21,12 @@ from rich.table import Table
 from trustmarl_cli.errors import TrustmarlError
 
 if TYPE_CHECKING:
-    from trustmarl_cli.run.executor import EpisodeFn, RunSummary
+    from trustmarl_cli.run.executor import EpisodeFn, JobStatus, RunSummary
+    from trustmarl_cli.run.verify import FolderCheck
     from trustmarl_cli.spec.models import JobSpec
 
 _FAILURES_SHOWN = 10  # failed jobs listed after a run; the rest are in the failure records
+_REPAIRS_SHOWN = 10  # repaired jobs listed after a run
 EXIT_INTERRUPTED = 130  # the shell's code for a command stopped by SIGINT
 SCHEDULER_ENV = "TRUSTMARL_SCHEDULER"
 
@@ -52,13 +54,67 @@ def _default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _job_table(jobs: list[JobSpec]) -> Table:
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 90 * 60:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _state(status: JobStatus) -> str:
+    if status.damaged:
+        return "damaged: rerun" if not status.finished else "finished, repair"
+    return "finished" if status.finished else "to run"
+
+
+def _job_table(statuses: list[JobStatus]) -> Table:
+    from trustmarl_cli.plan.cost import estimate_cpu_s
+
     table = Table(title="jobs")
-    for column in ("job_id", "method", "penetration", "density", "seed"):
-        table.add_column(column, justify="left" if column in ("job_id", "method") else "right")
-    for job in jobs:
-        table.add_row(job.job_id, job.method, format(job.penetration, "g"), format(job.density, "g"), str(job.seed))
+    table.add_column("job_id", no_wrap=True, min_width=16)
+    for column in ("method", "pen. %", "veh/h", "seed", "state", "est. CPU"):
+        table.add_column(column, justify="left" if column in ("method", "state") else "right")
+    for status in statuses:
+        job = status.job
+        table.add_row(job.job_id, job.method, format(job.penetration, "g"), format(job.density, "g"), str(job.seed),
+                      _state(status), _duration(estimate_cpu_s(job)))
     return table
+
+
+def _dry_run_summary(console: Console, statuses: list[JobStatus], out_dir: Path, n_workers: int) -> None:
+    """Job counts per method, penetration and density, what is already there, and the estimated CPU time."""
+    from trustmarl_cli.plan.cost import estimate_cpu_s, estimate_wall_s
+
+    table = Table(title=f"jobs of the matrix in {out_dir}")
+    for column in ("", "value", "jobs", "finished", "damaged", "to run", "CPU to run"):
+        table.add_column(column, justify="left" if column in ("", "value") else "right")
+    axes = (("method", lambda job: job.method, ""), ("penetration", lambda job: job.penetration, " %"),
+            ("density", lambda job: job.density, " veh/h"))
+    for axis, key, unit in axes:
+        values = sorted({key(status.job) for status in statuses}, key=lambda v: (isinstance(v, str), v))
+        for index, value in enumerate(values):
+            group = [status for status in statuses if key(status.job) == value]
+            to_run = [status.job for status in group if not status.finished]
+            table.add_row(axis if index == 0 else "", f"{format(value, 'g') if unit else value}{unit}",
+                          str(len(group)), str(sum(status.finished for status in group)),
+                          str(sum(status.damaged for status in group)), str(len(to_run)),
+                          _duration(sum(estimate_cpu_s(job) for job in to_run)))
+        table.add_section()
+    console.print(table)
+    finished = sum(status.finished for status in statuses)
+    damaged = [status for status in statuses if status.damaged]
+    rerun = sum(not status.finished for status in damaged)
+    cpu_s = sum(estimate_cpu_s(status.job) for status in statuses if not status.finished)
+    repairs = f" (the next run repairs them; {rerun} rerun)" if damaged else ""
+    console.print(
+        f"{len(statuses)} jobs: {finished} finished, {len(damaged)} damaged{repairs}, "
+        f"{len(statuses) - finished} to run; estimated CPU time {_duration(cpu_s)}, about "
+        f"{_duration(estimate_wall_s(cpu_s, n_workers))} on {n_workers} worker(s) "
+        "(cost model: trustmarl_cli/plan/cost.py)",
+        highlight=False, soft_wrap=True,
+    )
+    console.print("nothing run (dry run); --list prints every job", highlight=False)
 
 
 @app.command()
@@ -68,7 +124,12 @@ def run(
     jobs: Annotated[
         int | None, typer.Option("--jobs", "-j", min=1, help="local worker processes [default: available CPUs]")
     ] = None,
-    dry_run: Annotated[bool, typer.Option("--dry-run", help="print the jobs and their count; run nothing")] = False,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="print job counts, what is finished and the estimated CPU time; run nothing")
+    ] = False,
+    list_jobs: Annotated[
+        bool, typer.Option("--list", help="with the dry run, print every job and its state; runs nothing")
+    ] = False,
     scheduler: Annotated[
         str | None,
         typer.Option(
@@ -87,11 +148,11 @@ def run(
         typer.Option("--job-timeout", min=0.001, help="wall-clock budget of one job [s]; past it the job fails"),
     ] = None,
 ) -> None:
-    """Run every unfinished job of a matrix; a rerun skips finished jobs."""
+    """Run every unfinished job of a matrix; a rerun skips finished jobs and repairs damaged ones."""
     import trustmarl_cli
     from trustmarl_cli.errors import UnknownMethodError
     from trustmarl_cli.plan import check_inputs, expand_matrix
-    from trustmarl_cli.run.executor import EPISODE_FN_ENV, failed_jobs, resolve_episode_fn
+    from trustmarl_cli.run.executor import EPISODE_FN_ENV, failed_jobs, job_status, resolve_episode_fn
     from trustmarl_cli.run.store import ensure_writable, failures_dir
     from trustmarl_cli.spec.load import load_matrix
 
@@ -109,9 +170,11 @@ def run(
                 console.print(f"no failure records in {out_dir}; nothing to retry", highlight=False)
                 return
         check_inputs(job_list)
-        if dry_run:
-            console.print(_job_table(job_list))
-            console.print(f"{len(job_list)} jobs; nothing run (dry run)")
+        if dry_run or list_jobs:
+            statuses = [job_status(out_dir, job) for job in job_list]  # reads only
+            if list_jobs:
+                console.print(_job_table(statuses))
+            _dry_run_summary(console, statuses, out_dir, 1 if scheduler else jobs or _default_workers())
             return
         episode_fn = resolve_episode_fn(os.environ.get(EPISODE_FN_ENV))
         ensure_writable(out_dir)
@@ -129,11 +192,13 @@ def run(
             raise typer.Exit(code=EXIT_INTERRUPTED) from None
 
     retried = f", {summary.retried} retries" if summary.retried else ""
+    repaired = f", {len(summary.repairs)} repaired" if summary.repairs else ""
     console.print(
         f"{summary.total} jobs: {summary.done} done, {summary.skipped} already finished, "
-        f"{summary.failed} failed{retried}; results in {out_dir}",
-        highlight=False,
+        f"{summary.failed} failed{retried}{repaired}; results in {out_dir}",
+        highlight=False, soft_wrap=True,
     )
+    _print_repairs(console, summary, out_dir)
     if summary.failed:
         err = Console(stderr=True)
         shown = summary.failures[:_FAILURES_SHOWN]
@@ -147,16 +212,30 @@ def run(
         raise typer.Exit(code=1)
 
 
+def _print_repairs(console: Console, summary: RunSummary, out_dir: Path) -> None:
+    """One line per repaired job: what was wrong and where its damaged files went."""
+    from trustmarl_cli.run.store import quarantine_dir
+
+    if not summary.repairs:
+        return
+    for repair in summary.repairs[:_REPAIRS_SHOWN]:
+        action = "rerun" if repair.rerun else "fixed in place"
+        moved = f"; damaged files moved to {repair.moved_to}" if repair.moved_to is not None else ""
+        console.print(f"[yellow]repaired[/yellow] {repair.job_id} ({action}): "
+                      f"{escape('; '.join(repair.problems))}{escape(moved)}", highlight=False, soft_wrap=True)
+    if len(summary.repairs) > _REPAIRS_SHOWN:
+        console.print(f"... and {len(summary.repairs) - _REPAIRS_SHOWN} more", highlight=False)
+    if any(repair.moved_to is not None for repair in summary.repairs):
+        console.print(f"damaged files are kept, never deleted, in {quarantine_dir(out_dir)}", highlight=False)
+
+
 def _run_with_progress(
     console: Console, job_list: list[JobSpec], out_dir: Path, n_workers: int, *,
     scheduler: str | None, retries: int, job_timeout: float | None, episode_fn: EpisodeFn | None,
 ) -> RunSummary:
     """Run the jobs under a progress bar of episodes done / total, time left and failures."""
-    from trustmarl_cli.run.executor import JobOutcome, run_jobs
-    from trustmarl_cli.run.store import is_complete
+    from trustmarl_cli.run.executor import JobOutcome, RunPlan, run_jobs
 
-    # Finished jobs start the bar filled in, so they do not inflate the speed behind the time estimate.
-    already = sum(is_complete(out_dir, job) for job in job_list)
     failed = 0
     with Progress(
         TextColumn("episodes"),
@@ -166,22 +245,89 @@ def _run_with_progress(
         TextColumn("failures: {task.fields[failed]}"),
         console=console,
     ) as progress:
-        task = progress.add_task("episodes", total=len(job_list), completed=already, failed=0)
+        task = None
+
+        def on_plan(plan: RunPlan) -> None:
+            # Finished jobs start the bar filled in, so they do not inflate the speed behind the time estimate.
+            nonlocal task
+            task = progress.add_task("episodes", total=plan.total, completed=plan.finished, failed=0)
 
         def on_outcome(outcome: JobOutcome) -> None:
             nonlocal failed
-            if outcome.skipped:
+            if outcome.skipped or task is None:
                 return
             failed += not outcome.ok
             progress.update(task, advance=1, failed=failed)
 
+        def on_notice(message: str) -> None:
+            progress.console.print(f"[yellow]notice:[/yellow] {escape(message)}", highlight=False, soft_wrap=True)
+
         summary = run_jobs(
             job_list, out_dir, n_workers, on_outcome=on_outcome, episode_fn=episode_fn,
             backend="dask" if scheduler else "loky", scheduler=scheduler, retries=retries,
-            wall_budget_s=job_timeout,
+            wall_budget_s=job_timeout, on_plan=on_plan, on_notice=on_notice,
         )
-        progress.update(task, completed=len(job_list))
+        if task is not None:
+            progress.update(task, completed=len(job_list))
     return summary
+
+
+@app.command()
+def verify(
+    results_dir: Annotated[Path, typer.Argument(help="results folder written by `trustmarl run`")],
+) -> None:
+    """Check every job of a results folder without running anything; exit 0 only when all is sound.
+
+    Each job's four files must be there, readable and consistent, its spec in
+    _jobs/ must hash to its id, and no file may be an orphan. One line per
+    problem names the file; `trustmarl run` on the matrix repairs them.
+    """
+    from trustmarl_cli.run.lock import holder_is_running, recorded_holder
+    from trustmarl_cli.run.verify import verify_folder
+
+    console, err = Console(), Console(stderr=True)
+    with _user_errors():
+        holder = recorded_holder(results_dir)
+        result = verify_folder(results_dir)
+    if holder is not None and holder_is_running(holder) is not False:
+        err.print(f"[yellow]notice:[/yellow] a run holds this folder ({escape(holder.describe())}); "
+                  "jobs it is writing may show as damaged", highlight=False, soft_wrap=True)
+    console.print(_verify_table(result))
+    for problem in result.problems:
+        err.print(f"[red]problem[/red] {escape(_relative_to(problem.path, results_dir))}: {escape(problem.detail)}",
+                  highlight=False, soft_wrap=True)
+    quarantined = f"; {result.quarantined} job(s) with files in _quarantine/" if result.quarantined else ""
+    console.print(
+        f"{result.jobs} jobs: {result.finished} finished, {result.damaged} damaged, {result.failed} failed, "
+        f"{result.started} started but not finished{quarantined}; "
+        + ("sound" if result.sound else f"{len(result.problems)} problem(s)"),
+        highlight=False, soft_wrap=True,
+    )
+    if not result.sound:
+        err.print("run `trustmarl run <matrix> --out " + escape(str(results_dir))
+                  + "` again to repair: damaged jobs are moved to _quarantine/ and rerun",
+                  highlight=False, soft_wrap=True)
+        raise typer.Exit(code=1)
+
+
+def _relative_to(path: Path, root: Path) -> str:
+    try:
+        return Path(path).relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _verify_table(result: FolderCheck) -> Table:
+    from trustmarl_cli.run.verify import AREAS
+
+    table = Table(title=f"verify {result.out_dir}")
+    for column in ("", "files", "problems"):
+        table.add_column(column, justify="left" if not column else "right")
+    for area in (*AREAS, "other"):
+        found, bad = result.files.get(area, 0), result.bad_files.get(area, 0)
+        if area != "other" or bad:
+            table.add_row(area, str(found), str(bad))
+    return table
 
 
 @app.command()

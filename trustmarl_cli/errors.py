@@ -25,6 +25,12 @@ class OutputError(TrustmarlError):
     exit_code = 3
 
 
+class FolderInUseError(OutputError):
+    """Another run holds the output folder's lock (names the process)."""
+
+    exit_code = 8
+
+
 class ResultsError(TrustmarlError):
     """A results folder is missing or holds unreadable Parquet."""
 

@@ -19,7 +19,8 @@ candidate file is checked with `pq.read_schema` first:
 - a `.parquet` file outside the `method=/penetration=/density=/seed=` layout, or
   with a key that does not parse (`seed=x`), is skipped.
 
-Each skip appends one line naming the file to the caller's `warnings_out` list.
+Each skip appends one line naming the file, and the commands that find and
+repair it (`trustmarl verify`, a rerun of `trustmarl run`), to the caller's `warnings_out` list.
 Without a list they go through `warnings.warn`, so no skip is silent. Names that
 start with `.` or `_` (hidden files, `_failures`, `_jobs`, temporary files of the
 atomic writer) and files not ending in `.parquet` are not results and are ignored
@@ -44,6 +45,7 @@ from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
+_REPAIR_HINT = "; to repair, run `trustmarl run <matrix> --out {dir}` again (`trustmarl verify {dir}` lists every problem)"
 
 
 def load_table(results_dir: Path, table: str, *, warnings_out: list[str] | None = None) -> pd.DataFrame:
@@ -70,7 +72,8 @@ def load_table(results_dir: Path, table: str, *, warnings_out: list[str] | None 
         else:
             problems.append(f"skipped {path.relative_to(results_dir).as_posix()}: {problem}")
     frame = _read(good, table_dir, schema, results_dir, problems) if good else None
-    _report(problems, warnings_out)
+    hint = _REPAIR_HINT.format(dir=results_dir.as_posix())
+    _report([problem + hint for problem in problems], warnings_out)
     if frame is None or frame.empty:
         skipped = f" ({len(problems)} file(s) skipped as unreadable or foreign)" if problems else ""
         raise ResultsError(

@@ -5,8 +5,10 @@ publish its tables, record or clear its failure. It never raises for a job's
 own error, and it returns only strings and numbers, because libsumo exceptions
 cannot be pickled back to the parent.
 
-`run_jobs` skips finished jobs and hands the rest to a pool, local (loky) or
-distributed (Dask futures). Either pool reports one result per submitted job,
+`run_jobs` holds the results folder's lock (run/lock.py) for the whole run,
+checks every job's files (footers only, store.check_job), moves a damaged
+job's files into `_quarantine/` and runs it again, skips finished jobs and
+hands the rest to a pool, local (loky) or distributed (Dask futures). Either pool reports one result per submitted job,
 so a worker that dies (segfault, SIGKILL, out of memory) fails only the job it
 was running; `retries` resubmits failed jobs, and an interruption (Ctrl-C)
 stops the workers and removes the temporary files of the jobs they were
@@ -26,6 +28,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import dataclass, replace
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, Protocol
 
@@ -33,6 +36,8 @@ import pyarrow as pa
 
 from trustmarl_cli.errors import TrustmarlError
 from trustmarl_cli.run import store
+from trustmarl_cli.run.lock import output_lock
+from trustmarl_cli.run.store import Problem
 from trustmarl_cli.spec.models import JobSpec
 
 if TYPE_CHECKING:
@@ -81,6 +86,26 @@ class JobOutcome:
 
 
 @dataclass(frozen=True)
+class Repair:
+    """A job of the run found damaged, and what was done about it before any job ran."""
+
+    job_id: str
+    problems: tuple[str, ...]  # one line each: the file (relative to the results folder) and why
+    moved_to: Path | None  # the _quarantine/<job_id>/<timestamp>/ folder of its damaged files, if any moved
+    rerun: bool  # its tables were damaged, so it runs again; otherwise a spec or record was fixed in place
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What a run found before running anything (the `on_plan` callback)."""
+
+    total: int
+    finished: int  # complete and consistent: skipped
+    to_run: int  # absent or damaged
+    repairs: tuple[Repair, ...]
+
+
+@dataclass(frozen=True)
 class RunSummary:
     """Counts of one run; `failures` holds the final outcome of every failed job."""
 
@@ -90,6 +115,7 @@ class RunSummary:
     failed: int
     failures: tuple[JobOutcome, ...]
     retried: int = 0  # resubmissions after a failure, over all jobs
+    repairs: tuple[Repair, ...] = ()  # damaged jobs found at the start (their reruns count in done/failed)
 
 
 # ---------------------------------------------------------------- one job, inside a worker
@@ -147,6 +173,7 @@ def execute_job(
     out_dir = Path(out_dir)
     started = time.perf_counter()
     if store.is_complete(out_dir, job):
+        store.clear_failure(out_dir, job.job_id)  # an earlier attempt finished it after failing once
         return JobOutcome(job.job_id, ok=True, error=None, traceback=None, wall_time_s=0.0, skipped=True)
     try:
         store.write_job_spec(out_dir, job)
@@ -415,6 +442,93 @@ def _unique(jobs: Iterable[JobSpec]) -> list[JobSpec]:
     return list(seen.values())
 
 
+def _relative(out_dir: Path, problem: Problem) -> str:
+    try:
+        where = problem.path.relative_to(out_dir).as_posix()
+    except ValueError:
+        where = str(problem.path)
+    return f"{where}: {problem.detail}"
+
+
+@dataclass(frozen=True)
+class JobStatus:
+    """A job's files as a run finds them, before it changes anything (read-only: `job_status`)."""
+
+    job: JobSpec
+    finished: bool  # its tables are complete and consistent
+    problems: tuple[Problem, ...]  # what a run repairs; empty when there is nothing to repair
+    to_quarantine: tuple[Path, ...]  # the damaged files a run moves into _quarantine/
+    stale_failure: bool  # a failure record of a finished job
+
+    @property
+    def damaged(self) -> bool:
+        return bool(self.problems)
+
+
+def job_status(out_dir: Path, job: JobSpec) -> JobStatus:
+    """Check one job's tables (store.check_job), its `_jobs/` spec and its failure record; change nothing.
+
+    Damaged tables put all the job's table files in `to_quarantine`: a run
+    moves them and runs the job again. A spec that does not hash to its name is
+    quarantined and rewritten; it does not make sound tables suspect, so that
+    job is not rerun. A finished job's missing spec or stale failure record is
+    fixed in place.
+    """
+    check = store.check_job(out_dir, job)
+    finished = check.state == "finished"
+    problems = list(check.problems)
+    to_move = list(check.files) if check.state == "damaged" else []
+    spec_path = store.job_spec_path(out_dir, job.job_id)
+    if spec_path.is_file():
+        _, spec_problem = store.check_job_spec(out_dir, job.job_id)
+        if spec_problem is not None:
+            problems.append(spec_problem)
+            to_move.append(spec_path)
+    elif finished:
+        problems.append(Problem(spec_path, "missing job spec", job.job_id))
+    failure = store.failure_path(out_dir, job.job_id)
+    stale = finished and failure.is_file()
+    if stale:
+        problems.append(Problem(failure, "failure record of a finished job", job.job_id))
+    return JobStatus(job, finished, tuple(problems), tuple(to_move), stale)
+
+
+def _relative(out_dir: Path, problem: Problem) -> str:
+    try:
+        where = problem.path.relative_to(out_dir).as_posix()
+    except ValueError:
+        where = str(problem.path)
+    return f"{where}: {problem.detail}"
+
+
+def _prepare(out_dir: Path, jobs: list[JobSpec]) -> tuple[list[JobSpec], int, tuple[Repair, ...]]:
+    """Repair what `job_status` finds; return the jobs to run, the finished count and the repairs.
+
+    Damaged files go to `_quarantine/<job_id>/<timestamp>/`, one timestamp per run.
+    """
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    pending: list[JobSpec] = []
+    repairs: list[Repair] = []
+    finished = 0
+    for job in jobs:
+        status = job_status(out_dir, job)
+        if status.damaged:
+            moved_to = None
+            if status.to_quarantine:
+                moved_to = store.quarantine(out_dir, job.job_id, status.to_quarantine, stamp=stamp)
+            if status.finished:
+                store.write_job_spec(out_dir, job)  # a no-op when the spec is sound
+            if status.stale_failure:
+                store.clear_failure(out_dir, job.job_id)
+            repairs.append(Repair(job.job_id, tuple(_relative(out_dir, p) for p in status.problems), moved_to,
+                                  rerun=not status.finished))
+        if status.finished:
+            finished += 1
+        else:
+            pending.append(job)
+    return pending, finished, tuple(repairs)
+
+
 def _open_pool(backend: Backend, scheduler: str | Client | None, n_workers: int, out_dir: Path,
                episode_fn: EpisodeFn | None, wall_budget_s: float | None) -> _Pool:
     match backend:
@@ -447,8 +561,16 @@ def run_jobs(
     scheduler: str | Client | None = None,
     retries: int = 0,
     wall_budget_s: float | None = None,
+    on_plan: Callable[[RunPlan], None] | None = None,
+    on_notice: Callable[[str], None] | None = None,
 ) -> RunSummary:
     """Run every unfinished job; report each final outcome (skips included) through `on_outcome`.
+
+    The results folder's lock is held throughout: a second run on the same
+    folder raises FolderInUseError before touching anything, and a stale lock
+    (its holder died) is taken over with a message to `on_notice`. Then every
+    job is checked and the damaged ones are repaired (`_prepare`); `on_plan`
+    hears the counts before the first job starts.
 
     `episode_fn` must be picklable by reference (a module-level function) since
     it travels to the workers. A failing job is recorded and the others go on;
@@ -464,13 +586,26 @@ def run_jobs(
         raise ValueError(f"retries must be at least 0, got {retries}")
     out_dir = Path(out_dir)
     store.ensure_writable(out_dir)
-    unique = _unique(jobs)
-    pending = [job for job in unique if not store.is_complete(out_dir, job)]
+    with output_lock(out_dir, on_notice=on_notice):
+        return _run_locked(_unique(jobs), out_dir, n_workers, on_outcome, episode_fn, backend=backend,
+                           scheduler=scheduler, retries=retries, wall_budget_s=wall_budget_s, on_plan=on_plan)
+
+
+def _run_locked(
+    unique: list[JobSpec], out_dir: Path, n_workers: int, on_outcome: Callable[[JobOutcome], None] | None,
+    episode_fn: EpisodeFn | None, *, backend: Backend, scheduler: str | Client | None, retries: int,
+    wall_budget_s: float | None, on_plan: Callable[[RunPlan], None] | None,
+) -> RunSummary:
+    pending, finished, repairs = _prepare(out_dir, unique)
+    if on_plan is not None:
+        on_plan(RunPlan(total=len(unique), finished=finished, to_run=len(pending), repairs=repairs))
     pending_ids = {job.job_id for job in pending}
     outcomes: list[JobOutcome] = []
 
     def report(outcome: JobOutcome) -> None:
         outcomes.append(outcome)
+        if outcome.ok and not outcome.skipped:
+            store.clear_failure(out_dir, outcome.job_id)  # a failure record never outlives the job's success
         if on_outcome is not None:
             on_outcome(outcome)
 
@@ -513,6 +648,7 @@ def run_jobs(
         failed=len(failures),
         failures=failures,
         retried=retried,
+        repairs=repairs,
     )
 
 
@@ -522,6 +658,7 @@ def failed_jobs(out_dir: Path) -> list[JobSpec]:
 
 
 __all__: Sequence[str] = (
-    "EPISODE_FN_ENV", "JobOutcome", "RunSummary", "SchedulerError", "execute_job", "execute_job_exclusive",
+    "EPISODE_FN_ENV", "JobOutcome", "JobStatus", "Repair", "RunPlan", "RunSummary", "SchedulerError",
+    "execute_job", "execute_job_exclusive", "job_status",
     "failed_jobs", "resolve_episode_fn", "run_jobs",
 )

@@ -5,12 +5,15 @@ Layout under the output directory DIR:
     DIR/<table>/method=<m>/penetration=<p>/density=<d>/seed=<s>/<job_id>.parquet
     DIR/_jobs/<job_id>.json        the job spec, so any job can be re-run on its own
     DIR/_failures/<job_id>.json    the last failure of a job; removed when it succeeds
+    DIR/_quarantine/<job_id>/<timestamp>/...   damaged files a rerun moved aside (never deleted)
 
 Every file is published atomically (hidden temporary file in the same folder,
 fsync, rename), so a reader or a rerun never sees a half-written file. The
-`episodes` file of a job is published last and is its completion marker.
-Names starting with "." or "_" are skipped by pyarrow.dataset, so temporary
-files and the bookkeeping folders never leak into the tables.
+`episodes` file of a job is published last; its footer records the row count
+of every table of the job. A job is finished only when all four files are
+there and their footers agree with it (`check_job`): footer reads only, about
+0.2 ms a file. Names starting with "." or "_" are skipped by pyarrow.dataset,
+so temporary files and the bookkeeping folders never leak into the tables.
 """
 
 from __future__ import annotations
@@ -19,10 +22,11 @@ import json
 import os
 import tempfile
 import uuid
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, Literal
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -35,6 +39,9 @@ from trustmarl_cli.spec.models import JobSpec
 MARKER_TABLE = "episodes"
 JOBS_DIR = "_jobs"
 FAILURES_DIR = "_failures"
+QUARANTINE_DIR = "_quarantine"
+# Footer key of the episodes file: JSON {table: rows} of every table of the job, written with it.
+ROW_COUNTS_KEY = b"trustmarl.row_counts"
 
 
 # ---------------------------------------------------------------- paths
@@ -71,6 +78,10 @@ def failure_path(out_dir: Path, job_id: str) -> Path:
     return failures_dir(out_dir) / f"{job_id}.json"
 
 
+def quarantine_dir(out_dir: Path) -> Path:
+    return Path(out_dir) / QUARANTINE_DIR
+
+
 # ---------------------------------------------------------------- checks
 
 
@@ -90,8 +101,199 @@ def ensure_writable(out_dir: Path) -> None:
 
 
 def is_complete(out_dir: Path, job: JobSpec) -> bool:
-    """A job is finished once its `episodes` file (published last) exists."""
+    """A job is finished when all its files are there, readable and consistent (`check_job`)."""
+    return check_job(out_dir, job).state == "finished"
+
+
+def _has_marker(out_dir: Path, job: JobSpec) -> bool:
     return table_path(out_dir, MARKER_TABLE, job).is_file()
+
+
+# ---------------------------------------------------------------- completeness (footer reads only)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong in a results folder: the file at fault (or the one missing) and why, in one line."""
+
+    path: Path
+    detail: str
+    job_id: str | None = None
+
+
+JobState = Literal["finished", "absent", "damaged"]
+
+
+@dataclass(frozen=True)
+class JobCheck:
+    """What is on disk for one job.
+
+    `absent`: none of its table files exists (never run, or failed before
+    publishing). `finished`: all four exist and agree. `damaged`: anything in
+    between, e.g. a truncated or foreign file, a missing table, row counts that
+    disagree, or table files without their `episodes` file (an attempt killed
+    between two publishes, or a deleted marker).
+    """
+
+    job_id: str
+    state: JobState
+    problems: tuple[Problem, ...]
+    files: tuple[Path, ...]  # the job's table files that exist, at the paths checked
+
+
+def check_job(out_dir: Path, job: JobSpec) -> JobCheck:
+    """Check the four table files of `job` where the layout puts them."""
+    return check_table_files(job.job_id, {table: table_path(out_dir, table, job) for table in TABLE_SCHEMAS})
+
+
+def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
+    """Check one job's files, one per table, from their footers alone (the data is never read).
+
+    Each file must exist, have a readable Parquet footer, hold exactly its
+    table's schema (metrics/schema.py) and only rows of `job_id` (the job_id
+    column's footer statistics). The row counts must agree with the episodes
+    file: one episode row, `vehicles` rows = `n_vehicles` (from the footer
+    statistics of that column), and every table's rows = the counts the store
+    recorded in the episodes footer when it published the job.
+    """
+    existing = {table: path for table, path in paths.items() if path.is_file()}
+    files = tuple(existing.values())
+    if not existing:
+        return JobCheck(job_id, "absent", (), files)
+    problems: list[Problem] = []
+    footers: dict[str, pq.FileMetaData] = {}
+    for table, path in paths.items():
+        if table not in existing:
+            why = " (the other tables are there: an attempt stopped before publishing it, or it was removed)"
+            problems.append(Problem(path, f"missing {table} file{why if table == MARKER_TABLE else ''}", job_id))
+            continue
+        footer, problem = _check_footer(path, table, job_id)
+        if problem is not None:
+            problems.append(problem)
+        else:
+            footers[table] = footer
+    if MARKER_TABLE in footers:
+        problems.extend(_check_row_counts(footers, paths, job_id))
+    return JobCheck(job_id, "damaged" if problems else "finished", tuple(problems), files)
+
+
+def _check_footer(path: Path, table: str, job_id: str) -> tuple[pq.FileMetaData | None, Problem | None]:
+    try:
+        footer = pq.read_metadata(path)
+        found = footer.schema.to_arrow_schema()
+    except (pa.ArrowException, OSError) as exc:
+        return None, Problem(path, f"not a readable Parquet file ({_first_line(exc)})", job_id)
+    expected = TABLE_SCHEMAS[table]
+    if not found.equals(expected, check_metadata=False):
+        other = [name for name, schema in TABLE_SCHEMAS.items() if found.equals(schema, check_metadata=False)]
+        if other:
+            return None, Problem(path, f"holds a {other[0]} table, not {table}", job_id)
+        missing = [name for name in expected.names if name not in found.names]
+        extra = [name for name in found.names if name not in expected.names]
+        wrong = [f"{field.name} is {found.field(field.name).type}" for field in expected
+                 if field.name in found.names and not found.field(field.name).type.equals(field.type)]
+        parts = [f"missing {_names(missing)}" if missing else "", f"unexpected {_names(extra)}" if extra else "",
+                 _names(wrong) if wrong else ""]
+        detail = "; ".join(part for part in parts if part) or "column order or nullability differs"
+        return None, Problem(path, f"not the {table} schema ({detail})", job_id)
+    others = _foreign_job_ids(footer, found.get_field_index("job_id"), job_id)
+    if others:
+        return None, Problem(path, f"holds rows of job {_names(others)}, not of {job_id}", job_id)
+    return footer, None
+
+
+def _column_stats(footer: pq.FileMetaData, column: int) -> list[tuple[object, object]]:
+    """(min, max) of one column in every non-empty row group that has statistics."""
+    found = []
+    for group in range(footer.num_row_groups):
+        row_group = footer.row_group(group)
+        stats = row_group.column(column).statistics
+        if row_group.num_rows and stats is not None and stats.has_min_max:
+            found.append((stats.min, stats.max))
+    return found
+
+
+def _foreign_job_ids(footer: pq.FileMetaData, column: int, job_id: str) -> list[str]:
+    return sorted({str(value) for pair in _column_stats(footer, column) for value in pair} - {job_id})
+
+
+def _check_row_counts(footers: Mapping[str, pq.FileMetaData], paths: Mapping[str, Path],
+                      job_id: str) -> list[Problem]:
+    marker = footers[MARKER_TABLE]
+    problems = []
+    if marker.num_rows != 1:
+        problems.append(Problem(paths[MARKER_TABLE], f"{marker.num_rows} episode rows, expected 1", job_id))
+    expected: dict[str, tuple[int, str]] = {}
+    recorded = (marker.metadata or {}).get(ROW_COUNTS_KEY)
+    if recorded is not None:
+        try:
+            counts = json.loads(recorded)
+            expected.update({table: (int(counts[table]), "the count recorded in the episodes file")
+                             for table in TABLE_SCHEMAS if table in counts})
+        except (ValueError, TypeError, KeyError):
+            problems.append(Problem(paths[MARKER_TABLE], "unreadable row counts in the footer", job_id))
+    stats = _column_stats(marker, marker.schema.to_arrow_schema().get_field_index("n_vehicles"))
+    if len(stats) == 1 and stats[0][0] == stats[0][1]:
+        expected["vehicles"] = (int(stats[0][0]), "n_vehicles of the episode row")
+    for table, (rows, source) in expected.items():
+        if table in footers and footers[table].num_rows != rows:
+            problems.append(Problem(paths[table], f"{footers[table].num_rows} rows, {source} is {rows}", job_id))
+    return problems
+
+
+def _names(items: list[str], limit: int = 5) -> str:
+    shown = ", ".join(items[:limit])
+    return shown if len(items) <= limit else f"{shown} (+{len(items) - limit} more)"
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def check_job_spec(out_dir: Path, job_id: str) -> tuple[JobSpec | None, Problem | None]:
+    """Read `_jobs/<job_id>.json`; the problem, if any: missing, unreadable, or hashing to another id."""
+    path = job_spec_path(out_dir, job_id)
+    if not path.is_file():
+        return None, Problem(path, "missing job spec", job_id)
+    try:
+        spec = read_job_spec(path)
+    except (OSError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
+        return None, Problem(path, f"unreadable job spec ({_first_line(exc)})", job_id)
+    if spec.job_id != job_id:
+        return spec, Problem(path, f"spec hashes to {spec.job_id}, not to its name {job_id}", job_id)
+    return spec, None
+
+
+# ---------------------------------------------------------------- quarantine
+
+
+def quarantine(out_dir: Path, job_id: str, paths: Iterable[Path], *, stamp: str | None = None) -> Path:
+    """Move files into `DIR/_quarantine/<job_id>/<stamp>/`, each at its path relative to DIR; return that folder.
+
+    A rename inside the results folder: the bytes are kept, never copied or
+    deleted, and the relative layout tells which file was which. `stamp`
+    defaults to the current UTC time; a folder of the same name gets a suffix.
+    """
+    out_dir = Path(out_dir)
+    stamp = stamp or datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    base = quarantine_dir(out_dir) / job_id
+    base.mkdir(parents=True, exist_ok=True)
+    target_dir, suffix = base / stamp, 1
+    while True:
+        try:
+            target_dir.mkdir()
+            break
+        except FileExistsError:
+            suffix += 1
+            target_dir = base / f"{stamp}-{suffix}"
+    for path in paths:
+        target = target_dir / Path(path).relative_to(out_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(path, target)
+        _fsync_dir(target.parent)
+        _fsync_dir(Path(path).parent)
+    return target_dir
 
 
 # ---------------------------------------------------------------- atomic files
@@ -197,16 +399,18 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
 
     Every table is checked before the first byte is written, so a bad episode
     leaves nothing behind. A finished job raises OutputError and stays untouched.
+    The episodes file's footer records every table's row count (ROW_COUNTS_KEY).
     """
     if set(tables) != set(TABLE_SCHEMAS):
         raise ValueError(
             f"a job writes exactly the tables {sorted(TABLE_SCHEMAS)}, got {sorted(tables)}"
         )
-    if is_complete(out_dir, job):
+    if _has_marker(out_dir, job):
         raise OutputError(
             f"{table_path(out_dir, MARKER_TABLE, job)}: job {job.job_id} is finished; not overwritten"
         )
     conformed = {name: _conform(name, table, job.job_id) for name, table in tables.items()}
+    conformed[MARKER_TABLE] = _with_row_counts(conformed)
     order = [name for name in conformed if name != MARKER_TABLE] + [MARKER_TABLE]
     written: dict[str, Path] = {}
     for name in order:
@@ -218,6 +422,19 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
         )
         written[name] = path
     return written
+
+
+def _with_row_counts(conformed: Mapping[str, pa.Table]) -> pa.Table:
+    """The episodes table, checked against the others and carrying their row counts in its schema metadata."""
+    episodes = conformed[MARKER_TABLE]
+    if episodes.num_rows != 1:
+        raise ValueError(f"{MARKER_TABLE}: {episodes.num_rows} rows; a job writes exactly one")
+    n_vehicles = episodes["n_vehicles"][0].as_py()
+    if n_vehicles != conformed["vehicles"].num_rows:
+        raise ValueError(f"{MARKER_TABLE}: n_vehicles is {n_vehicles} but vehicles has "
+                         f"{conformed['vehicles'].num_rows} rows")
+    counts = {name: table.num_rows for name, table in sorted(conformed.items())}
+    return episodes.replace_schema_metadata({ROW_COUNTS_KEY: json.dumps(counts, sort_keys=True)})
 
 
 # ---------------------------------------------------------------- job specs

@@ -1,0 +1,72 @@
+"""Estimated CPU time of a job, from the measured cost of a paper episode (README, "Speed").
+
+The model: an episode costs a fixed start-up plus a cost per vehicle-kilometre
+simulated, times a per-method factor for the controller's work on the CAVs:
+
+    cpu_s = JOB_OVERHEAD_S + CPU_S_PER_VEHICLE_KM * density * simulated_s / 3600 * mainline_km * factor
+
+`simulated_s` is warm-up + collection + the drain (at most `max_drain_s`,
+about one free-flow trip over the mainline, since the drain follows the last
+collected vehicles to their arrival). The factor grows linearly with the CAV
+share, from 1 at 0 % to the method's measured factor at the penetration it
+was measured at. It is an estimate for planning (expect +-30 %): the bench
+numbers come from 900 veh/h only, and at low density a fixed per-step cost
+that this model does not separate makes real episodes somewhat dearer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from trustmarl_cli.spec.models import JobSpec
+
+# bench/episode.py: a `human` paper episode (900 veh/h, 1 h + 5 h, 10 km mainline), 2-core development machine.
+REFERENCE_EPISODE_CPU_S = 43.3  # [s]
+REFERENCE_DENSITY_VPH = 900.0  # [veh/h]
+REFERENCE_SIMULATED_S = 3_600.0 + 18_000.0 + 10_000.0 / 33.3  # [s] warm-up + collection + drain (one trip)
+REFERENCE_MAINLINE_KM = 10.0  # [km]
+CPU_S_PER_VEHICLE_KM = REFERENCE_EPISODE_CPU_S / (
+    REFERENCE_DENSITY_VPH * REFERENCE_SIMULATED_S / 3_600.0 * REFERENCE_MAINLINE_KM
+)  # [s / (veh km)], about 8e-4
+JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network (tiny test episodes: 0.2-0.3 s)
+
+# Controller cost relative to `human`, at the penetration [%] it was measured at (README, "Speed").
+# trust-sensitive-hv: bench/trust.py, 70 % CAV: 2.32x bare SUMO vs 1.84x for human, so 1.26.
+# game-theory plays the same games every decision step: assumed equal (not benched).
+# rule-based (one virtual-leader IDM per CAV) and methods not listed: assumed 1.0 (not benched).
+METHOD_FACTORS: dict[str, tuple[float, float]] = {
+    "trust-sensitive-hv": (1.26, 70.0),
+    "game-theory": (1.26, 70.0),
+}
+
+
+def method_factor(method: str, penetration: float) -> float:
+    """The method's cost factor at `penetration` [%]: 1 without CAVs, linear in the CAV share."""
+    factor, at_penetration = METHOD_FACTORS.get(method, (1.0, 100.0))
+    return 1.0 + (factor - 1.0) * penetration / at_penetration
+
+
+def simulated_s(job: JobSpec) -> float:
+    """Warm-up + collection + the expected drain [s]."""
+    scenario = job.scenario
+    trip_s = scenario.geometry.mainline_length_m / scenario.geometry.mainline_speed_mps
+    return scenario.warmup_s + scenario.duration_s + min(scenario.max_drain_s, trip_s)
+
+
+def estimate_cpu_s(job: JobSpec) -> float:
+    """Estimated CPU seconds of one job on the development machine (module docstring)."""
+    vehicle_km = job.density * simulated_s(job) / 3_600.0 * job.scenario.geometry.mainline_length_m / 1_000.0
+    return JOB_OVERHEAD_S + CPU_S_PER_VEHICLE_KM * vehicle_km * method_factor(job.method, job.penetration)
+
+
+def estimate_total_cpu_s(jobs: Iterable[JobSpec]) -> float:
+    return sum(estimate_cpu_s(job) for job in jobs)
+
+
+# bench/scaling.py: 2 loky workers run 1.81x as fast as one on 2 cores.
+PARALLEL_EFFICIENCY = 0.9  # [-] speed-up per worker
+
+
+def estimate_wall_s(cpu_s: float, n_workers: int) -> float:
+    """Wall-clock time of `cpu_s` of jobs on `n_workers` worker processes (one core each)."""
+    return cpu_s if n_workers <= 1 else cpu_s / (n_workers * PARALLEL_EFFICIENCY)
