@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import fakes
@@ -144,3 +145,120 @@ def test_report_errors_exit_with_their_code(workdir, monkeypatch):
     result = CliRunner().invoke(app, ["report", "nowhere"])
     assert result.exit_code == ResultsError.exit_code
     assert "nowhere: no episodes found" in result.stderr
+
+
+def test_dry_run_summary_counts_the_axes_what_is_finished_and_the_cost(workdir, monkeypatch):
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:ok_episode")
+    (workdir / "half.yaml").write_text(MATRIX.replace("seeds: [0, 1]", "seeds: [0]"))
+    assert CliRunner().invoke(app, ["run", "half.yaml", "--out", "results/tiny"]).exit_code == 0
+    out_dir = workdir / "results" / "tiny"
+    store.table_path(out_dir, "flows", next(iter(_jobs_of(out_dir)))).unlink()  # one damaged job
+    before = _files(workdir)
+
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--dry-run", "--jobs", "2"])
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    assert "24 jobs: 11 finished, 1 damaged (the next run repairs them; 1 rerun), 13 to run" in text
+    cells = [[cell.strip() for cell in line.split("│")[1:-1]] for line in result.output.splitlines() if "│" in line]
+    counts = {(row[1], row[2]) for row in cells}
+    assert {("human", "12"), ("rule-based", "12"), ("0 %", "12"), ("50 %", "12"),
+            ("300 veh/h", "8"), ("600 veh/h", "8"), ("900 veh/h", "8")} <= counts
+    assert "estimated CPU time" in text and "on 2 worker(s)" in text
+    assert "job_id" not in result.output, "the full job table only with --list"
+    assert _files(workdir) == before, "a dry run writes and repairs nothing"
+
+    listed = CliRunner().invoke(app, ["run", "matrix.yaml", "--list"])
+    assert listed.exit_code == 0, listed.output
+    job_lines = [line for line in listed.output.splitlines() if re.match(r"│ [0-9a-f]{16} │", line)]
+    assert len(job_lines) == 24
+    assert sum("│ damaged " in line for line in job_lines) == 1
+    assert sum("│ finished " in line for line in job_lines) == 11
+    assert _files(workdir) == before
+
+
+def _jobs_of(out_dir):
+    return [store.read_job_spec(path) for path in sorted((out_dir / "_jobs").glob("*.json"))]
+
+
+def _lock_holder(out_dir, ready):
+    """A separate process that takes the results folder's lock and holds it until killed."""
+    import subprocess
+    import sys
+
+    code = ("import sys, time; from pathlib import Path; from trustmarl_cli.run.lock import output_lock\n"
+            "with output_lock(Path(sys.argv[1])):\n"
+            "    Path(sys.argv[2]).write_text('held')\n"
+            "    time.sleep(600)\n")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    child = subprocess.Popen([sys.executable, "-c", code, str(out_dir), str(ready)])
+    import time
+
+    deadline = time.monotonic() + 30
+    while not ready.exists():
+        assert child.poll() is None and time.monotonic() < deadline, "the lock holder never took the lock"
+        time.sleep(0.02)
+    return child
+
+
+def test_a_second_run_on_a_folder_in_use_refuses_at_once(workdir, monkeypatch):
+    from trustmarl_cli.errors import FolderInUseError
+
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:must_not_run")
+    out_dir = workdir / "results" / "tiny"
+    holder = _lock_holder(out_dir, workdir / "ready")
+    try:
+        result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"])
+    finally:
+        holder.kill()
+        holder.wait()
+    assert result.exit_code == FolderInUseError.exit_code, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert f"pid {holder.pid} on " in lines[0] and "in use by another run" in lines[0]
+    assert not list(out_dir.rglob("*.parquet")) and not (out_dir / "_failures").exists()
+
+
+def test_a_stale_lock_of_a_dead_run_is_taken_over_with_a_notice(workdir, monkeypatch):
+    from trustmarl_cli.run.lock import lock_path
+
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:ok_episode")
+    out_dir = workdir / "results" / "tiny"
+    holder = _lock_holder(out_dir, workdir / "ready")
+    holder.kill()  # SIGKILL: no clean-up, the lock file stays behind
+    holder.wait()
+    assert str(holder.pid) in lock_path(out_dir).read_text()
+
+    result = CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"])
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    assert f"notice: took over the lock of {lock_path(out_dir).relative_to(workdir)}" in text
+    assert f"pid {holder.pid} on " in text
+    assert "24 jobs: 24 done" in text
+    assert not lock_path(out_dir).exists(), "the lock file is removed when the run ends"
+
+
+def test_a_failure_record_does_not_outlive_the_jobs_success(workdir, monkeypatch):
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:ok_episode")
+    assert CliRunner().invoke(app, ["run", "matrix.yaml", "--jobs", "2"]).exit_code == 0
+    out_dir = workdir / "results" / "tiny"
+    job = _jobs_of(out_dir)[0]
+    # What two runs racing on one folder left before the lock: a failure record of a finished job.
+    store.write_failure(out_dir, job, "OutputError", "finished; not overwritten", "")
+    found = CliRunner().invoke(app, ["verify", str(out_dir)])
+    assert found.exit_code == 1
+    assert f"_failures/{job.job_id}.json: failure record of a finished job" in found.stderr
+
+    monkeypatch.setenv(executor.EPISODE_FN_ENV, "fakes:must_not_run")
+    result = CliRunner().invoke(app, ["run", "matrix.yaml"])
+    assert result.exit_code == 0, result.output
+    assert "24 jobs: 0 done, 24 already finished, 0 failed, 1 repaired" in result.output
+    assert store.read_failures(out_dir) == []
+    assert CliRunner().invoke(app, ["verify", str(out_dir)]).exit_code == 0
+
+
+def test_verify_of_a_missing_folder_is_a_one_line_error(workdir):
+    from trustmarl_cli.errors import ResultsError
+
+    result = CliRunner().invoke(app, ["verify", "nowhere"])
+    assert result.exit_code == ResultsError.exit_code
+    assert "nowhere" in result.stderr and len(result.stderr.strip().splitlines()) == 1

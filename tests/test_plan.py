@@ -86,3 +86,23 @@ def test_any_valid_matrix_expands_to_the_product_with_unique_ids(methods, penetr
     assert len(jobs) == math.prod(len(a) for a in (methods, penetrations, densities, seeds))
     assert len({j.job_id for j in jobs}) == len(jobs)
     assert [j.job_id for j in _expand(matrix)] == [j.job_id for j in jobs]
+
+
+def test_cost_model_reproduces_the_benched_episodes_and_scales_with_density_and_length():
+    from trustmarl_cli.plan.cost import JOB_OVERHEAD_S, estimate_cpu_s, method_factor
+    from trustmarl_cli.spec.models import JobSpec
+
+    def job(method="human", penetration=0.0, density=900.0, **scenario):
+        return JobSpec(method=method, penetration=penetration, density=density, seed=0,
+                       scenario=ScenarioSpec(**scenario), code_version="test")
+
+    paper = job()  # the defaults are the paper's: 1 h + 5 h, 10 km, as bench/episode.py ran it
+    assert estimate_cpu_s(paper) == pytest.approx(43.3 + JOB_OVERHEAD_S, rel=1e-6)
+    assert estimate_cpu_s(job("trust-sensitive-hv", 70.0)) == pytest.approx(43.3 * 1.26 + JOB_OVERHEAD_S, rel=1e-6)
+    assert method_factor("trust-sensitive-hv", 0.0) == 1.0  # no CAVs, no controller work
+    assert method_factor("not-benched", 100.0) == 1.0
+    half = estimate_cpu_s(job(density=450.0)) - JOB_OVERHEAD_S
+    assert half == pytest.approx((estimate_cpu_s(paper) - JOB_OVERHEAD_S) / 2, rel=1e-6)
+    short = job(geometry=GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300),
+                warmup_s=60, duration_s=240, max_drain_s=120)
+    assert JOB_OVERHEAD_S < estimate_cpu_s(short) < 1.0  # a tiny test episode measures 0.2-0.5 s

@@ -154,6 +154,7 @@ def test_corrupted_and_foreign_files_are_named_in_warnings(built):
     assert len(warnings) == 2
     assert any("corrupt.parquet" in w and "not a readable Parquet file" in w for w in warnings)
     assert any("foreign.parquet" in w and "lacks column" in w for w in warnings)
+    assert all("run `trustmarl run <matrix> --out" in w and "trustmarl verify" in w for w in warnings)
     assert set(episodes["seed"]) == set(SEEDS)  # skipped and ignored files add no rows
     assert {"method", "penetration", "density", "seed"} <= set(episodes.columns)
     assert episodes["penetration"].dtype == np.float64 and episodes["seed"].dtype == np.int64

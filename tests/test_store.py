@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
@@ -113,3 +114,53 @@ def test_job_spec_and_failure_records_round_trip(tmp_path):
     assert [r["job_id"] for r in store.read_failures(tmp_path)] == [job.job_id]
     store.clear_failure(tmp_path, job.job_id)
     assert store.read_failures(tmp_path) == []
+
+
+def test_a_finished_job_is_checked_from_its_footers(tmp_path):
+    job, other = make_job(seed=0), make_job(seed=1)
+    for each in (job, other):
+        store.write_job_tables(tmp_path, each, fake_tables(each, n_vehicles=3))
+    check = store.check_job(tmp_path, job)
+    assert (check.state, check.problems, len(check.files)) == ("finished", (), len(TABLE_SCHEMAS))
+    counts = json.loads(pq.read_metadata(store.table_path(tmp_path, "episodes", job)).metadata[store.ROW_COUNTS_KEY])
+    assert counts == {"episodes": 1, "flows": 2, "trust": 2, "vehicles": 3}
+    assert store.check_job(tmp_path, make_job(seed=9)).state == "absent"
+
+    # Another job's vehicles file: the right schema and row count, but not this job's rows.
+    vehicles = store.table_path(tmp_path, "vehicles", job)
+    vehicles.write_bytes(store.table_path(tmp_path, "vehicles", other).read_bytes())
+    (problem,) = store.check_job(tmp_path, job).problems
+    assert problem.path == vehicles and f"holds rows of job {other.job_id}" in problem.detail
+
+    # This job's own trust file with a row more than the episodes file recorded.
+    store.write_job_tables(tmp_path / "b", job, fake_tables(job))
+    trust = store.table_path(tmp_path / "b", "trust", job)
+    longer = fake_tables(job)["trust"]
+    pq.write_table(pa.concat_tables([longer, longer.slice(0, 1)]), trust)
+    (problem,) = store.check_job(tmp_path / "b", job).problems
+    assert problem.path == trust and "3 rows, the count recorded in the episodes file is 2" in problem.detail
+
+
+def test_an_episode_row_that_disagrees_with_its_vehicles_is_not_written(tmp_path):
+    job = make_job()
+    tables = fake_tables(job, n_vehicles=3)
+    tables["vehicles"] = tables["vehicles"].slice(0, 2)
+    with pytest.raises(ValueError, match="n_vehicles is 3 but vehicles has 2 rows"):
+        store.write_job_tables(tmp_path, job, tables)
+    assert not list(tmp_path.rglob("*.parquet"))
+
+
+def test_quarantine_moves_files_keeping_their_layout_and_never_overwrites(tmp_path):
+    job = make_job()
+    store.write_job_tables(tmp_path, job, fake_tables(job))
+    paths = [store.table_path(tmp_path, table, job) for table in TABLE_SCHEMAS]
+    contents = {path.relative_to(tmp_path): path.read_bytes() for path in paths}
+    first = store.quarantine(tmp_path, job.job_id, paths, stamp="T1")
+    assert first == tmp_path / "_quarantine" / job.job_id / "T1"
+    assert {path.relative_to(first): path.read_bytes() for path in first.rglob("*.parquet")} == contents
+    assert not any(path.exists() for path in paths)
+
+    store.write_job_tables(tmp_path, job, fake_tables(job))
+    second = store.quarantine(tmp_path, job.job_id, paths, stamp="T1")  # same stamp: a new folder
+    assert second == first.with_name("T1-2")
+    assert len(list(first.rglob("*.parquet"))) == len(list(second.rglob("*.parquet"))) == len(TABLE_SCHEMAS)

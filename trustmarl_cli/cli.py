@@ -63,8 +63,9 @@ def _duration(seconds: float) -> str:
 
 
 def _state(status: JobStatus) -> str:
+    """finished | to run | damaged (its tables: a run reruns it) | to repair (its spec or failure record)."""
     if status.damaged:
-        return "damaged: rerun" if not status.finished else "finished, repair"
+        return "to repair" if status.finished else "damaged"
     return "finished" if status.finished else "to run"
 
 
@@ -74,7 +75,7 @@ def _job_table(statuses: list[JobStatus]) -> Table:
     table = Table(title="jobs")
     table.add_column("job_id", no_wrap=True, min_width=16)
     for column in ("method", "pen. %", "veh/h", "seed", "state", "est. CPU"):
-        table.add_column(column, justify="left" if column in ("method", "state") else "right")
+        table.add_column(column, justify="left" if column in ("method", "state") else "right", no_wrap=True)
     for status in statuses:
         job = status.job
         table.add_row(job.job_id, job.method, format(job.penetration, "g"), format(job.density, "g"), str(job.seed),

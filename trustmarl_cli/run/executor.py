@@ -475,21 +475,21 @@ def job_status(out_dir: Path, job: JobSpec) -> JobStatus:
     fixed in place.
     """
     check = store.check_job(out_dir, job)
-    finished = check.state == "finished"
+    job_id, finished = check.job_id, check.state == "finished"
     problems = list(check.problems)
     to_move = list(check.files) if check.state == "damaged" else []
-    spec_path = store.job_spec_path(out_dir, job.job_id)
+    spec_path = store.job_spec_path(out_dir, job_id)
     if spec_path.is_file():
-        _, spec_problem = store.check_job_spec(out_dir, job.job_id)
+        _, spec_problem = store.check_job_spec(out_dir, job_id)
         if spec_problem is not None:
             problems.append(spec_problem)
             to_move.append(spec_path)
     elif finished:
-        problems.append(Problem(spec_path, "missing job spec", job.job_id))
-    failure = store.failure_path(out_dir, job.job_id)
+        problems.append(Problem(spec_path, "missing job spec", job_id))
+    failure = store.failure_path(out_dir, job_id)
     stale = finished and failure.is_file()
     if stale:
-        problems.append(Problem(failure, "failure record of a finished job", job.job_id))
+        problems.append(Problem(failure, "failure record of a finished job", job_id))
     return JobStatus(job, finished, tuple(problems), tuple(to_move), stale)
 
 

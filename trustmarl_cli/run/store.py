@@ -141,9 +141,16 @@ class JobCheck:
     files: tuple[Path, ...]  # the job's table files that exist, at the paths checked
 
 
+def job_table_paths(out_dir: Path, job: JobSpec) -> dict[str, Path]:
+    """`table_path` of every table, with the job id (a hash of the spec) computed once."""
+    job_id, partition = job.job_id, partition_dir(Path(), "", job)
+    return {table: Path(out_dir) / table / partition / f"{job_id}.parquet" for table in TABLE_SCHEMAS}
+
+
 def check_job(out_dir: Path, job: JobSpec) -> JobCheck:
     """Check the four table files of `job` where the layout puts them."""
-    return check_table_files(job.job_id, {table: table_path(out_dir, table, job) for table in TABLE_SCHEMAS})
+    paths = job_table_paths(out_dir, job)
+    return check_table_files(paths[MARKER_TABLE].stem, paths)
 
 
 def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
