@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import fakes
@@ -182,17 +185,12 @@ def _jobs_of(out_dir):
 
 def _lock_holder(out_dir, ready):
     """A separate process that takes the results folder's lock and holds it until killed."""
-    import subprocess
-    import sys
-
     code = ("import sys, time; from pathlib import Path; from trustmarl_cli.run.lock import output_lock\n"
             "with output_lock(Path(sys.argv[1])):\n"
             "    Path(sys.argv[2]).write_text('held')\n"
             "    time.sleep(600)\n")
     out_dir.mkdir(parents=True, exist_ok=True)
     child = subprocess.Popen([sys.executable, "-c", code, str(out_dir), str(ready)])
-    import time
-
     deadline = time.monotonic() + 30
     while not ready.exists():
         assert child.poll() is None and time.monotonic() < deadline, "the lock holder never took the lock"

@@ -89,7 +89,7 @@ def _dry_run_summary(console: Console, statuses: list[JobStatus], out_dir: Path,
 
     table = Table(title=f"jobs of the matrix in {out_dir}")
     for column in ("", "value", "jobs", "finished", "damaged", "to run", "CPU to run"):
-        table.add_column(column, justify="left" if column in ("", "value") else "right")
+        table.add_column(column, justify="left" if column in ("", "value") else "right", no_wrap=column == "value")
     axes = (("method", lambda job: job.method, ""), ("penetration", lambda job: job.penetration, " %"),
             ("density", lambda job: job.density, " veh/h"))
     for axis, key, unit in axes:
@@ -126,10 +126,11 @@ def run(
         int | None, typer.Option("--jobs", "-j", min=1, help="local worker processes [default: available CPUs]")
     ] = None,
     dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="print job counts, what is finished and the estimated CPU time; run nothing")
+        bool,
+        typer.Option("--dry-run", help="print job counts, what is finished and the estimated CPU time; run nothing"),
     ] = False,
     list_jobs: Annotated[
-        bool, typer.Option("--list", help="with the dry run, print every job and its state; runs nothing")
+        bool, typer.Option("--list", help="print every job and its state, then the dry-run summary; runs nothing")
     ] = False,
     scheduler: Annotated[
         str | None,
