@@ -21,7 +21,14 @@ from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA
 from trustmarl_cli.report import build_report, load_table
 from trustmarl_cli.report.figures import plot_flows
-from trustmarl_cli.report.stats import ci_half_width, t_quantile, zero_penetration_differs
+from trustmarl_cli.report.stats import (
+    JERK_METRIC,
+    JERK_READING,
+    METRICS,
+    ci_half_width,
+    t_quantile,
+    zero_penetration_differs,
+)
 
 METHODS = ["human", "rule-based"]
 PENETRATIONS = [0, 30, 70]
@@ -43,7 +50,8 @@ def _episode_values(method: str, penetration: float, density: float, seed: int) 
     return {
         "collision_rate_pct": collisions,
         "mean_travel_time_s": 600.0 + density / 10 - 20.0 * effect + seed,
-        "mean_abs_jerk_mps3": 1.5 - 0.3 * effect + 0.01 * seed,
+        "mean_merge_zone_rms_jerk_mps3": 1.5 - 0.3 * effect + 0.01 * seed,
+        "mean_delay_s": 20.0 + density / 100 - 10.0 * effect + seed,
     }
 
 
@@ -110,7 +118,7 @@ def test_report_lists_every_cell_with_the_missing_one(built):
     assert report == out / "report.md"
     text = report.read_text(encoding="utf-8")
     method, penetration, density = MISSING_CELL
-    assert f"| {method} | {penetration} | {density} | 0 | missing | missing | missing |" in text
+    assert f"| {method} | {penetration} | {density} | 0 | missing | missing | missing | missing |" in text
     assert "11 of 12 with data, 1 missing" in text
     assert "![" in text and "(metrics_grid.png)" in text and "(flows.png)" in text
     assert "all methods (0 % CAV, same traffic)" in text
@@ -133,6 +141,18 @@ def test_cells_csv_matches_hand_computed_mean_and_ci(built):
     missing = cells[(cells["method"] == MISSING_CELL[0]) & (cells["penetration"] == MISSING_CELL[1])
                     & (cells["density"] == MISSING_CELL[2])].iloc[0]
     assert bool(missing["missing"]) and missing["n_seeds"] == 0 and math.isnan(missing["mean_travel_time_s_mean"])
+
+
+def test_report_states_its_jerk_reading_and_shows_delay(built):
+    _, out, report, _, _ = built
+    text = report.read_text(encoding="utf-8")
+    assert f"Jerk row: {JERK_READING}" in text
+    assert "| Merge-zone RMS jerk (m/s³) | Mean delay (s) |" in text  # the cell table's last two columns
+    assert METRICS[JERK_METRIC].startswith("Merge-zone RMS jerk")  # the figure's axis label names the reading
+    cells = pd.read_csv(out / "cells.csv")
+    row = cells[(cells["method"] == "human") & (cells["penetration"] == 0) & (cells["density"] == 900)].iloc[0]
+    assert row[f"{JERK_METRIC}_mean"] == pytest.approx(1.51)  # seeds 0-2: 1.5 + 0.01 * seed
+    assert row["mean_delay_s_mean"] == pytest.approx(30.0)  # 20 + 900 / 100 + mean seed 1
 
 
 @pytest.mark.parametrize("name", ["metrics_grid.png", "flows.png"])
@@ -188,7 +208,7 @@ def test_t_quantile_and_half_width():
 def test_methods_that_differ_at_zero_penetration_are_detected():
     rows = [
         {"method": m, "penetration": 0.0, "density": 300.0, "seed": s, "collision_rate_pct": 1.0 + s + shift,
-         "mean_travel_time_s": 600.0, "mean_abs_jerk_mps3": 1.0}
+         "mean_travel_time_s": 600.0, "mean_merge_zone_rms_jerk_mps3": 1.0, "mean_delay_s": 5.0}
         for m, shift in [("a", 0.0), ("b", 0.0)]
         for s in (0, 1)
     ]
@@ -228,14 +248,16 @@ def test_reductions_vs_baseline_pair_runs_by_penetration_and_seed():
     for method, collision in (("rule-based", [10.0, 20.0]), ("trust-sensitive-hv", [5.0, 15.0])):
         for seed, value in enumerate(collision):
             rows.append(dict(method=method, penetration=70.0, density=900.0, seed=seed,
-                             collision_rate_pct=value, mean_travel_time_s=100.0, mean_abs_jerk_mps3=0.0))
+                             collision_rate_pct=value, mean_travel_time_s=100.0, mean_merge_zone_rms_jerk_mps3=0.0,
+                             mean_delay_s=10.0))
     rows.append(dict(method="rule-based", penetration=0.0, density=900.0, seed=0,  # 0 % is left out
-                     collision_rate_pct=99.0, mean_travel_time_s=1.0, mean_abs_jerk_mps3=1.0))
+                     collision_rate_pct=99.0, mean_travel_time_s=1.0, mean_merge_zone_rms_jerk_mps3=1.0,
+                     mean_delay_s=1.0))
     table = reductions_vs_baseline(pd.DataFrame(rows), density=900.0)
     row = table.set_index("method").loc["trust-sensitive-hv"]
     assert row["n_pairs"] == 2
     # pairs: 100 (10 - 5) / 10 = 50 and 100 (20 - 15) / 20 = 25
     assert row["collision_rate_pct_reduction_pct"] == pytest.approx(37.5)
     assert row["mean_travel_time_s_reduction_pct"] == pytest.approx(0.0)
-    assert math.isnan(row["mean_abs_jerk_mps3_reduction_pct"])  # baseline 0: no ratio
+    assert math.isnan(row["mean_merge_zone_rms_jerk_mps3_reduction_pct"])  # baseline 0: no ratio
     assert "rule-based" not in set(table["method"])

@@ -2,6 +2,11 @@
 
 Slots are handed out in departure order and never reused within an episode,
 so every array grows by doubling and is updated with fancy indexing.
+
+Jerk is sampled every simulation step (0.1 s); positions are read only at
+decision steps. The merge-zone share of the jerk samples and the time in the
+zone therefore come from the positions at the two decision steps around each
+interval (`interval_share_in_zone`, docs/metrics.md).
 """
 
 from __future__ import annotations
@@ -9,6 +14,22 @@ from __future__ import annotations
 import numpy as np
 
 YIELD_MARGIN = 0.3  # slowing this much below car following counts as yielding [m/s^2]
+
+
+def interval_share_in_zone(x_start: np.ndarray, x_end: np.ndarray, zone_start_m: float,
+                           zone_end_m: float) -> np.ndarray:
+    """Share [0, 1] of a decision interval spent in the zone [zone_start_m, zone_end_m] on the corridor axis.
+
+    The vehicle is taken to move at constant speed from x_start to x_end over
+    the interval, so the share is the part of that stretch inside the zone. A
+    vehicle that did not move is in the zone for the whole interval or not at all.
+    """
+    low = np.minimum(x_start, x_end)
+    high = np.maximum(x_start, x_end)
+    moved = high - low
+    overlap = np.clip(np.minimum(high, zone_end_m) - np.maximum(low, zone_start_m), 0.0, None)
+    inside = ((x_end >= zone_start_m) & (x_end <= zone_end_m)).astype(float)
+    return np.divide(overlap, moved, out=inside, where=moved > 1e-9)
 
 
 def _grow(array: np.ndarray, size: int, fill) -> np.ndarray:
@@ -20,7 +41,7 @@ def _grow(array: np.ndarray, size: int, fill) -> np.ndarray:
 
 
 class VehicleRecorder:
-    """Jerk, lane changes and merge events of every vehicle."""
+    """Jerk, merge-zone exposure, lane changes and merge events of every vehicle."""
 
     def __init__(self, step_length_s: float):
         self.step_length_s = step_length_s
@@ -28,6 +49,15 @@ class VehicleRecorder:
         self.has_prev = np.zeros(0, dtype=bool)
         self.jerk_sum = np.zeros(0)
         self.jerk_count = np.zeros(0, dtype=np.int64)
+        self.jerk_sq_sum = np.zeros(0)  # sum of jerk^2 [m^2/s^6 * steps]
+        # Merge zone: jerk and steps of each decision interval weighted by its share in the zone.
+        self.zone_jerk_sum = np.zeros(0)
+        self.zone_jerk_sq_sum = np.zeros(0)
+        self.zone_steps = np.zeros(0)  # fractional steps in the zone; times step_length_s = time in it
+        self._zone_last_x = np.zeros(0)  # corridor x at the vehicle's last decision step (NaN: none yet)
+        self._zone_last_sum = np.zeros(0)  # jerk totals at that step
+        self._zone_last_sq = np.zeros(0)
+        self._zone_last_count = np.zeros(0, dtype=np.int64)
         self.last_lane = np.zeros(0, dtype=np.int8)
         self.lane_changes = np.zeros(0, dtype=np.int64)
         self.accel_lane_entry_s = np.zeros(0)
@@ -39,6 +69,7 @@ class VehicleRecorder:
         self._aligned_slots: np.ndarray | None = None  # the active set the running sums belong to
         self._aligned_prev = np.zeros(0)
         self._aligned_sum = np.zeros(0)
+        self._aligned_sq = np.zeros(0)
         self._aligned_steps = 0
         self.merge_encounters = np.zeros(0, dtype=np.int64)
         self.yields = np.zeros(0, dtype=np.int64)
@@ -49,6 +80,14 @@ class VehicleRecorder:
         self.has_prev = _grow(self.has_prev, n_slots, False)
         self.jerk_sum = _grow(self.jerk_sum, n_slots, 0.0)
         self.jerk_count = _grow(self.jerk_count, n_slots, 0)
+        self.jerk_sq_sum = _grow(self.jerk_sq_sum, n_slots, 0.0)
+        self.zone_jerk_sum = _grow(self.zone_jerk_sum, n_slots, 0.0)
+        self.zone_jerk_sq_sum = _grow(self.zone_jerk_sq_sum, n_slots, 0.0)
+        self.zone_steps = _grow(self.zone_steps, n_slots, 0.0)
+        self._zone_last_x = _grow(self._zone_last_x, n_slots, np.nan)
+        self._zone_last_sum = _grow(self._zone_last_sum, n_slots, 0.0)
+        self._zone_last_sq = _grow(self._zone_last_sq, n_slots, 0.0)
+        self._zone_last_count = _grow(self._zone_last_count, n_slots, 0)
         self.last_lane = _grow(self.last_lane, n_slots, -1)
         self.lane_changes = _grow(self.lane_changes, n_slots, 0)
         self.accel_lane_entry_s = _grow(self.accel_lane_entry_s, n_slots, np.nan)
@@ -61,20 +100,23 @@ class VehicleRecorder:
         self.yields = _grow(self.yields, n_slots, 0)
 
     def record_accelerations(self, slots: np.ndarray, accel: np.ndarray) -> None:
-        """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|).
+        """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|), and jerk^2.
 
         The active set changes only every few seconds, so between changes the
-        sums live in arrays aligned with it (two array operations a step) and
-        are moved to the per-slot arrays when the set changes.
+        sums live in arrays aligned with it (a few array operations a step) and
+        are moved to the per-slot arrays when the set changes or totals are read.
         """
         if slots is not self._aligned_slots:
             self._flush()
             self._aligned_slots = slots
             self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], accel)
             self._aligned_sum = np.zeros(slots.size)
+            self._aligned_sq = np.zeros(slots.size)
             self._aligned_steps = 0
             self.has_prev[slots] = True
-        self._aligned_sum += np.abs(accel - self._aligned_prev)
+        change = accel - self._aligned_prev
+        self._aligned_sq += change * change
+        self._aligned_sum += np.abs(change, out=change)
         self._aligned_prev = accel
         self._aligned_steps += 1
 
@@ -83,9 +125,30 @@ class VehicleRecorder:
         if slots is None:
             return
         self.jerk_sum[slots] += self._aligned_sum / self.step_length_s
+        self.jerk_sq_sum[slots] += self._aligned_sq / self.step_length_s**2
         self.jerk_count[slots] += self._aligned_steps
         self.prev_accel[slots] = self._aligned_prev
         self._aligned_slots = None
+
+    def record_zone(self, slots: np.ndarray, x: np.ndarray, zone_start_m: float, zone_end_m: float) -> None:
+        """At a decision step: credit the merge zone with its share of each vehicle's last interval.
+
+        The jerk samples and steps since the vehicle's previous decision step
+        are weighted by `interval_share_in_zone` between its position then and
+        now. At its first decision step the samples since departure count when
+        it is in the zone now.
+        """
+        self._flush()
+        total, squares, steps = self.jerk_sum[slots], self.jerk_sq_sum[slots], self.jerk_count[slots]
+        last_x = self._zone_last_x[slots]
+        share = interval_share_in_zone(np.where(np.isnan(last_x), x, last_x), x, zone_start_m, zone_end_m)
+        self.zone_jerk_sum[slots] += share * (total - self._zone_last_sum[slots])
+        self.zone_jerk_sq_sum[slots] += share * (squares - self._zone_last_sq[slots])
+        self.zone_steps[slots] += share * (steps - self._zone_last_count[slots])
+        self._zone_last_x[slots] = x
+        self._zone_last_sum[slots] = total
+        self._zone_last_sq[slots] = squares
+        self._zone_last_count[slots] = steps
 
     def record_lanes(self, slots: np.ndarray, corridor_lane: np.ndarray) -> None:
         """Count changes of corridor lane between decision steps (edge transitions keep the corridor lane)."""
@@ -129,3 +192,21 @@ class VehicleRecorder:
         self._flush()
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.jerk_sum[:n_slots] / self.jerk_count[:n_slots]
+
+    def rms_jerk(self, n_slots: int) -> np.ndarray:
+        """sqrt(mean of jerk^2) over each vehicle's steps [m/s^3]; NaN without steps."""
+        self._flush()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.sqrt(self.jerk_sq_sum[:n_slots] / self.jerk_count[:n_slots])
+
+    def merge_zone_jerk(self, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mean |jerk| and RMS jerk inside the merge zone [m/s^3]; NaN for a vehicle never seen in it."""
+        steps = self.zone_steps[:n_slots]
+        seen = steps > 0
+        mean = np.divide(self.zone_jerk_sum[:n_slots], steps, out=np.full(n_slots, np.nan), where=seen)
+        mean_sq = np.divide(self.zone_jerk_sq_sum[:n_slots], steps, out=np.full(n_slots, np.nan), where=seen)
+        return mean, np.sqrt(mean_sq)
+
+    def merge_zone_time_s(self, n_slots: int) -> np.ndarray:
+        """Time spent in the merge zone [s] (0 for a vehicle never seen in it)."""
+        return self.zone_steps[:n_slots] * self.step_length_s

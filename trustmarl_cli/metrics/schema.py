@@ -44,6 +44,21 @@ EPISODES_SCHEMA = pa.schema(
         ("mean_abs_jerk_mps3", pa.float64()),
         ("mean_abs_jerk_hv_mps3", pa.float64()),
         ("mean_abs_jerk_cav_mps3", pa.float64()),
+        ("mean_delay_s", pa.float64()),
+        ("mean_delay_hv_s", pa.float64()),
+        ("mean_delay_cav_s", pa.float64()),
+        ("mean_delay_ramp_s", pa.float64()),
+        ("p95_delay_s", pa.float64()),
+        ("mean_rms_jerk_mps3", pa.float64()),
+        ("mean_rms_jerk_hv_mps3", pa.float64()),
+        ("mean_rms_jerk_cav_mps3", pa.float64()),
+        ("mean_merge_zone_jerk_mps3", pa.float64()),
+        ("mean_merge_zone_jerk_hv_mps3", pa.float64()),
+        ("mean_merge_zone_jerk_cav_mps3", pa.float64()),
+        ("mean_merge_zone_rms_jerk_mps3", pa.float64()),
+        ("mean_merge_zone_time_s", pa.float64()),
+        ("mean_merge_zone_time_hv_s", pa.float64()),
+        ("mean_merge_zone_time_cav_s", pa.float64()),
         ("mean_merge_wait_s", pa.float64()),
         ("mainline_throughput_vph", pa.float64()),
         # Eqs 7-13 over every CAV decision step of the collection window, for every method (NaN without CAVs)
@@ -65,7 +80,13 @@ VEHICLES_SCHEMA = pa.schema(
         ("arrival_s", pa.float64()),  # NaN when unfinished
         ("finished", pa.bool_()),
         ("travel_time_s", pa.float64()),  # NaN when unfinished
+        ("free_flow_time_s", pa.float64()),  # at the own desired speed, capped by the lane limits
+        ("delay_s", pa.float64()),  # travel_time_s - free_flow_time_s; NaN when unfinished
         ("mean_abs_jerk_mps3", pa.float64()),
+        ("rms_jerk_mps3", pa.float64()),
+        ("merge_zone_jerk_mps3", pa.float64()),  # mean |jerk| in the merge zone; NaN when never in it
+        ("merge_zone_rms_jerk_mps3", pa.float64()),
+        ("merge_zone_time_s", pa.float64()),  # 0 when never in it
         ("n_lane_changes", pa.int64()),
         ("n_merge_encounters", pa.int64()),  # decision steps with a merger beside or just ahead
         ("n_yields", pa.int64()),  # of those, steps where the driver slowed below car following

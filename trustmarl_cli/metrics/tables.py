@@ -13,12 +13,14 @@ import pyarrow as pa
 
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, TRUST_SCHEMA, VEHICLES_SCHEMA
+from trustmarl_cli.metrics.zone import RouteGeometry, free_flow_time_s
 from trustmarl_cli.sim.outputs import Collision, LoopInterval, Trips
 from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.traffic.drivers import STYLE_NAMES
 
 FLOW_GROUPS = ("upstream", "bottleneck", "ramp", "downstream")
 THROUGHPUT_GROUP = "downstream"  # mainline throughput is measured at the downstream cross-section
+DELAY_PERCENTILE = 95.0  # the tail of the delay distribution in the episodes table [%]
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,7 @@ class Roster:
     is_ramp: np.ndarray
     style: np.ndarray  # style code (traffic.drivers.STYLE_NAMES)
     depart_s: np.ndarray
+    desired_speed: np.ndarray  # v_d of the driver [m/s] (CAVs: the nominal Table 2 value)
 
 
 @dataclass(frozen=True)
@@ -45,7 +48,13 @@ def _mean(values: np.ndarray) -> float:
     return float(values.mean()) if values.size else float("nan")
 
 
-def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs) -> dict:
+def _percentile(values: np.ndarray, q: float) -> float:
+    values = values[~np.isnan(values)]
+    return float(np.percentile(values, q)) if values.size else float("nan")
+
+
+def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs,
+                    routes: RouteGeometry) -> dict:
     """Per-vehicle columns for the vehicles that departed in the collection window."""
     scenario = job.scenario
     n = len(roster.vehicle_id)
@@ -67,6 +76,8 @@ def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
     with np.errstate(invalid="ignore"):
         conflict = (min_ttc < scenario.ttc_conflict_s) | (pet < scenario.pet_conflict_s)
     follower_style = recorder.merge_follower_style[rows]
+    free_flow = free_flow_time_s(roster.desired_speed[rows], roster.is_ramp[rows], routes)
+    zone_jerk, zone_rms_jerk = recorder.merge_zone_jerk(n)
     return {
         "vehicle_id": ids,
         "vtype": np.where(roster.is_cav[rows], "cav", "hv"),
@@ -76,7 +87,13 @@ def vehicle_columns(job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
         "arrival_s": arrival,
         "finished": ~np.isnan(arrival),
         "travel_time_s": travel,
+        "free_flow_time_s": free_flow,
+        "delay_s": travel - free_flow,
         "mean_abs_jerk_mps3": recorder.mean_abs_jerk(n)[rows],
+        "rms_jerk_mps3": recorder.rms_jerk(n)[rows],
+        "merge_zone_jerk_mps3": zone_jerk[rows],
+        "merge_zone_rms_jerk_mps3": zone_rms_jerk[rows],
+        "merge_zone_time_s": recorder.merge_zone_time_s(n)[rows],
         "n_lane_changes": recorder.lane_changes[rows],
         "n_merge_encounters": recorder.merge_encounters[rows],
         "n_yields": recorder.yields[rows],
@@ -125,8 +142,13 @@ def episode_row(job: JobSpec, vehicles: dict, flows: dict, sumo_out: EpisodeOutp
     scenario = job.scenario
     is_cav = vehicles["vtype"] == "cav"
     merged = ~np.isnan(vehicles["merge_time_s"])
+    is_ramp = vehicles["origin"] == "ramp"
     travel = vehicles["travel_time_s"]
+    delay = vehicles["delay_s"]
     jerk = vehicles["mean_abs_jerk_mps3"]
+    rms_jerk = vehicles["rms_jerk_mps3"]
+    zone_jerk = vehicles["merge_zone_jerk_mps3"]
+    zone_time = vehicles["merge_zone_time_s"]
     unsafe_merges = merged & (vehicles["conflict"] | vehicles["collision"])
     n_merges = int(merged.sum())
     in_window = [c for c in sumo_out.collisions if scenario.warmup_s <= c.time_s]
@@ -156,6 +178,21 @@ def episode_row(job: JobSpec, vehicles: dict, flows: dict, sumo_out: EpisodeOutp
         "mean_abs_jerk_mps3": _mean(jerk),
         "mean_abs_jerk_hv_mps3": _mean(jerk[~is_cav]),
         "mean_abs_jerk_cav_mps3": _mean(jerk[is_cav]),
+        "mean_delay_s": _mean(delay),
+        "mean_delay_hv_s": _mean(delay[~is_cav]),
+        "mean_delay_cav_s": _mean(delay[is_cav]),
+        "mean_delay_ramp_s": _mean(delay[is_ramp]),
+        "p95_delay_s": _percentile(delay, DELAY_PERCENTILE),
+        "mean_rms_jerk_mps3": _mean(rms_jerk),
+        "mean_rms_jerk_hv_mps3": _mean(rms_jerk[~is_cav]),
+        "mean_rms_jerk_cav_mps3": _mean(rms_jerk[is_cav]),
+        "mean_merge_zone_jerk_mps3": _mean(zone_jerk),
+        "mean_merge_zone_jerk_hv_mps3": _mean(zone_jerk[~is_cav]),
+        "mean_merge_zone_jerk_cav_mps3": _mean(zone_jerk[is_cav]),
+        "mean_merge_zone_rms_jerk_mps3": _mean(vehicles["merge_zone_rms_jerk_mps3"]),
+        "mean_merge_zone_time_s": _mean(zone_time),
+        "mean_merge_zone_time_hv_s": _mean(zone_time[~is_cav]),
+        "mean_merge_zone_time_cav_s": _mean(zone_time[is_cav]),
         "mean_merge_wait_s": _mean(vehicles["merge_wait_s"][merged]),
         "mainline_throughput_vph": _mean(downstream) if downstream.size else float("nan"),
     }
@@ -165,11 +202,11 @@ TRUST_MEANS = ("mean_lambda", "mean_reward_self", "mean_reward_coop", "mean_rewa
 
 
 def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs,
-                 simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str,
+                 routes: RouteGeometry, simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str,
                  trust_means: dict[str, float] | None = None,
                  trust_intervals: dict[str, np.ndarray] | None = None) -> dict[str, pa.Table]:
     """The four tables of one episode; without trust results the reward columns are NaN and `trust` is empty."""
-    vehicles = vehicle_columns(job, roster, recorder, sumo_out)
+    vehicles = vehicle_columns(job, roster, recorder, sumo_out, routes)
     flows = flow_rows(job, sumo_out.loops)
     episode = episode_row(job, vehicles, flows, sumo_out, simulated_s, wall_time_s, code_version, sumo_version)
     episode.update({name: float("nan") for name in TRUST_MEANS})

@@ -31,6 +31,7 @@ from trustmarl_cli.report.load import load_table
 from trustmarl_cli.report.stats import (
     BASELINE_METHOD,
     CI_LEVEL,
+    JERK_READING,
     METRICS,
     complete_cells,
     pooled_zero_penetration,
@@ -98,9 +99,13 @@ def build_report(
         "",
         *_coverage(episodes, cells, methods, penetrations, densities, _count_failures(results_dir)),
         *_warnings_section(warnings),
-        "## Collision rate, travel time and jerk (Figure 5 style)",
+        "## Collision rate, travel time, jerk and delay (Figure 5 style)",
         "",
         f"![Metrics by penetration, one column per density]({GRID_PNG})",
+        "",
+        f"Jerk row: {JERK_READING} (the reading closest to the paper's, docs/decisions/report.md). "
+        "Delay row: travel time minus the free-flow time at the vehicle's own desired speed "
+        "(docs/metrics.md).",
         "",
         _zero_note(penetrations, differs),
         "",

@@ -65,7 +65,7 @@ def plot_metric_grid(
     colors = dict(colors) if colors is not None else method_colors(methods)
     densities = sorted(cells["density"].unique())
     penetrations = sorted(cells["penetration"].unique())
-    fig = Figure(figsize=(4.0 * max(len(densities), 1) + 0.5, 8.5), layout="constrained")
+    fig = Figure(figsize=(4.0 * max(len(densities), 1) + 0.5, 0.4 + 2.7 * len(METRICS)), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(METRICS), max(len(densities), 1), squeeze=False, sharex=True)
     for col, density in enumerate(densities):
@@ -102,7 +102,8 @@ def _draw_method(ax, rows: pd.DataFrame, metric: str, method: str, color, shared
     mean = rows[f"{metric}_mean"].to_numpy(dtype=float)
     half = rows[f"{metric}_ci_half_width"].to_numpy(dtype=float)
     ax.plot(x, mean, marker="o", color=color, label=method)
-    # All three metrics are non-negative: the band is clipped at 0 (the table keeps the plain ± value).
+    # Every metric is non-negative (a delay at most a step below 0): the band is clipped at 0
+    # (the table keeps the plain ± value).
     ax.fill_between(x, np.maximum(mean - half, 0.0), mean + half, color=color, alpha=0.2, linewidth=0)
     gaps = x[~np.isfinite(mean)]
     if gaps.size:  # a missing cell is shown, not just left out: a cross on the x axis

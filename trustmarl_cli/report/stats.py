@@ -24,12 +24,21 @@ import pandas as pd
 CI_LEVEL = 0.90
 """Confidence level of every interval in the report (the paper's 90 %)."""
 
+JERK_METRIC = "mean_merge_zone_rms_jerk_mps3"
+"""The jerk reading of Figure 5's jerk row (docs/decisions/report.md, 'Which jerk reading Figure 5 shows')."""
+JERK_READING = (
+    "RMS jerk inside the merge zone (100 m before the acceleration lane to the end of the exit stretch), "
+    "per vehicle from its 0.1 s acceleration samples, averaged over vehicles"
+)
+"""How the report names that reading."""
+
 METRICS: dict[str, str] = {
     "collision_rate_pct": "Collision rate (%)",
     "mean_travel_time_s": "Mean travel time (s)",
-    "mean_abs_jerk_mps3": "Mean absolute jerk (m/s³)",
+    JERK_METRIC: "Merge-zone RMS jerk (m/s³)",
+    "mean_delay_s": "Mean delay (s)",
 }
-"""Episode metrics of the Figure 5 grid, in row order, with their axis labels."""
+"""Episode metrics of the grid, in row order, with their axis labels: Figure 5's three rows, then delay."""
 
 CELL_KEYS = ["method", "penetration", "density"]
 ALL_METHODS = "all methods"

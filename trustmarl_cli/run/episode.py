@@ -22,6 +22,7 @@ from trustmarl_cli.control.base import Controller, TrafficState
 from trustmarl_cli.errors import SimulationError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
+from trustmarl_cli.metrics.zone import MERGE_ZONE_UPSTREAM_M, RouteGeometry, merge_zone_bounds
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.sim import outputs
 from trustmarl_cli.sim.network import LaneGeometry, build_network, read_lane_geometry, sumo_version
@@ -36,7 +37,6 @@ from trustmarl_cli.trust.tracker import TrustTracker
 TELEPORT_AFTER_S = 300.0  # SUMO removes a vehicle stuck this long [s]
 PET_LOOKAROUND_M = 200.0  # neighbours farther than this do not enter the merge PET [m]
 DEMAND_STREAM = 1  # SeedSequence stream of arrivals, vehicle types and driver traits
-MERGE_ZONE_UPSTREAM_M = 100.0  # the merge zone starts this far before the acceleration lane [m]
 
 
 @dataclass(frozen=True)
@@ -208,6 +208,7 @@ def _decide(session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: Vehi
     speed = session.speeds(ids)
     recorder.record_lanes(slots, corridor)
     geometry = scenario.geometry
+    recorder.record_zone(slots, x, *merge_zone_bounds(geometry))
     road = RoadState.build(
         corridor, x, speed, np.full(len(ids), VEHICLE_LENGTH_M),
         merge_start_x=geometry.merge_position_m,
@@ -325,7 +326,8 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
             statistics=outputs.read_statistics(workdir / "statistics.xml"),
         )
     return build_tables(
-        job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out, simulated_s=simulated,
+        job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out,
+        routes=RouteGeometry.from_lanes(lanes, scenario.geometry), simulated_s=simulated,
         wall_time_s=time.perf_counter() - started, code_version=trustmarl_cli.__version__,
         sumo_version=sumo_version(), trust_means=tracker.episode_means(), trust_intervals=tracker.interval_columns(),
     )

@@ -70,4 +70,4 @@ class Fleet:
 
     def roster(self) -> Roster:
         return Roster(self.plan.vehicle_id, self.plan.is_cav, self.plan.is_ramp, self.plan.traits.style,
-                      self.depart_s)
+                      self.depart_s, self.plan.traits.desired_speed)
