@@ -1,6 +1,7 @@
 """Short real SUMO episodes (libsumo) on a 1.5 km network."""
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from trustmarl_cli.run.episode import run_episode
@@ -51,6 +52,47 @@ def test_low_density_travel_time_is_close_to_free_flow(low_density):
     # so compare against the population mean (about 30 m/s)
     free_flow_s = (TINY.mainline_length_m - 5.0) / 30.0
     assert mainline.travel_time_s.mean() == pytest.approx(free_flow_s, rel=0.06)
+
+
+NEW_VEHICLE_COLUMNS = ("free_flow_time_s", "delay_s", "rms_jerk_mps3", "merge_zone_jerk_mps3",
+                       "merge_zone_rms_jerk_mps3", "merge_zone_time_s")
+NEW_EPISODE_COLUMNS = ("mean_delay_s", "mean_delay_hv_s", "mean_delay_cav_s", "mean_delay_ramp_s", "p95_delay_s",
+                       "mean_rms_jerk_mps3", "mean_merge_zone_jerk_mps3", "mean_merge_zone_rms_jerk_mps3",
+                       "mean_merge_zone_time_s")
+ZONE_LENGTH_M = 100.0 + TINY.accel_lane_length_m + TINY.merge_exit_length_m  # 550 m
+
+
+def test_jerk_and_merge_zone_readings(low_density):
+    for table, names in (("vehicles", NEW_VEHICLE_COLUMNS), ("episodes", NEW_EPISODE_COLUMNS)):
+        schema = low_density[table].schema
+        assert all(schema.field(name).type == pa.float64() for name in names)
+    vehicles = low_density["vehicles"].to_pandas()
+    assert vehicles.finished.all()
+    assert (vehicles.rms_jerk_mps3 >= vehicles.mean_abs_jerk_mps3 - 1e-9).all()
+    assert (vehicles.rms_jerk_mps3 > 3 * vehicles.mean_abs_jerk_mps3).mean() > 0.9  # few sharp changes dominate
+    # every finished vehicle crossed the 550 m zone, at 20-33.3 m/s when it flows freely
+    assert vehicles.merge_zone_jerk_mps3.notna().all()
+    assert (vehicles.merge_zone_rms_jerk_mps3 >= vehicles.merge_zone_jerk_mps3 - 1e-9).all()
+    assert (vehicles.merge_zone_time_s > ZONE_LENGTH_M / 33.4).all()
+    mainline = vehicles[vehicles.origin == "mainline"]
+    assert mainline.merge_zone_time_s.median() == pytest.approx(ZONE_LENGTH_M / 30.0, rel=0.08)
+    episode = low_density["episodes"].to_pylist()[0]
+    assert episode["mean_merge_zone_rms_jerk_mps3"] == pytest.approx(vehicles.merge_zone_rms_jerk_mps3.mean())
+
+
+def test_delay_is_zero_in_free_flow_and_grows_with_the_merge_wait(low_density):
+    vehicles = low_density["vehicles"].to_pandas()
+    assert (vehicles.delay_s >= -0.2).all()  # never faster than the own free flow (up to a 0.1 s step)
+    mainline = vehicles[vehicles.origin == "mainline"]
+    assert mainline.delay_s.min() < 0.3 and mainline.delay_s.median() < 2.0  # an open road costs nothing
+    ramp = vehicles[vehicles.origin == "ramp"]
+    assert (ramp.delay_s > 1.0).all()  # accelerating from the 22.2 m/s ramp limit takes time
+    waited = ramp.merge_wait_s > ramp.merge_wait_s.median()
+    assert ramp.delay_s[waited].mean() > ramp.delay_s[~waited].mean() + 1.0
+    episode = low_density["episodes"].to_pylist()[0]
+    assert episode["mean_delay_s"] == pytest.approx(vehicles.delay_s.mean())
+    assert episode["mean_delay_ramp_s"] == pytest.approx(ramp.delay_s.mean())
+    assert episode["p95_delay_s"] >= episode["mean_delay_s"]
 
 
 def test_warmup_is_excluded(low_density):
