@@ -9,9 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.traffic.human_driver import RoadState
+from trustmarl_cli.metrics.zone import MERGE_ZONE_UPSTREAM_M
 from trustmarl_cli.traffic.neighbors import LaneNeighbors
-
-MERGE_ZONE_UPSTREAM_M = 100.0  # the merge zone starts this far before the acceleration lane [m]
 
 
 def time_to_reach(gap_m: float, speed_mps: float) -> float:

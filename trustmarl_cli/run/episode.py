@@ -14,6 +14,7 @@ from trustmarl_cli.control import build_controller
 from trustmarl_cli.control.base import Controller
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
+from trustmarl_cli.metrics.zone import RouteGeometry
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.run.stepper import EpisodeClock, EpisodeStepper, LaneTable
 from trustmarl_cli.sim import outputs
@@ -75,7 +76,8 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
             statistics=outputs.read_statistics(workdir / "statistics.xml"),
         )
     return build_tables(
-        job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out, simulated_s=simulated,
+        job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out,
+        routes=RouteGeometry.from_lanes(lanes, scenario.geometry), simulated_s=simulated,
         wall_time_s=time.perf_counter() - started, code_version=trustmarl_cli.__version__,
         sumo_version=sumo_version(), trust_means=stepper.totals.episode_means(),
         trust_intervals=stepper.totals.interval_columns(),

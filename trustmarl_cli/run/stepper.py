@@ -28,6 +28,7 @@ from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
 from trustmarl_cli.metrics.trust_totals import TrustTotals
+from trustmarl_cli.metrics.zone import merge_zone_bounds
 from trustmarl_cli.observe.trust_observer import TrustObserver
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.sim.network import LaneGeometry
@@ -267,6 +268,7 @@ class EpisodeStepper:
         human = None
         if self.human_step:
             self.recorder.record_lanes(slots, corridor)
+            self.recorder.record_zone(slots, x, *merge_zone_bounds(geometry))
             human = human_decisions(road, params)
             self.recorder.record_ttc(slots, merge_zone_ttc(road, human.own, geometry.merge_exit_length_m))
             self.recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)
