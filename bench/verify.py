@@ -32,6 +32,7 @@ from pathlib import Path
 import pyarrow as pa
 
 from trustmarl_cli import __version__
+from trustmarl_cli.control import available_methods
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import store
 from trustmarl_cli.run.episode import run_episode
@@ -93,7 +94,7 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, default=None, help="build the folder here and keep it")
     args = parser.parse_args()
 
-    jobs = expand_matrix(load_matrix(args.matrix), __version__)
+    jobs = expand_matrix(load_matrix(args.matrix), __version__, known_methods=available_methods())
     with tempfile.TemporaryDirectory() as scratch:
         out_dir = args.keep if args.keep is not None else Path(scratch) / "results"
         print(f"building {len(jobs)} jobs in {out_dir} ...", flush=True)

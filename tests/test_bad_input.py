@@ -1,7 +1,7 @@
 """Bad input through the CLI: one line naming the field or file, a non-zero exit, nothing written.
 
 A checkpoint from another observation layout is not covered yet: no method
-loads a checkpoint. The MARL issue adds that check to plan/inputs.py
+loads a checkpoint. The MARL issue adds that check to run/inputs.py
 (CheckpointError, exit code 6) and its case here.
 """
 

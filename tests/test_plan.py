@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from trustmarl_cli import control
 from trustmarl_cli.errors import UnknownMethodError
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.spec.models import GeometrySpec, ScenarioSpec
@@ -64,10 +63,15 @@ def test_unknown_method_names_its_field():
     assert str(info.value) == "methods[1]: unknown method 'foo'; known: human, rule-based"
 
 
-def test_default_known_methods_come_from_the_registry(monkeypatch):
-    monkeypatch.setattr(control, "available_methods", lambda: ["human"])
-    with pytest.raises(UnknownMethodError, match=r"methods\[1\]: unknown method 'rule-based'; known: human$"):
-        expand_matrix(fakes.tiny_matrix(), "test")
+def test_planning_imports_no_controller_or_simulator():
+    import subprocess
+    import sys
+
+    code = ("import sys, trustmarl_cli.plan; "
+            "bad = [m for m in sys.modules if m.startswith(('trustmarl_cli.control', 'trustmarl_cli.sim', 'libsumo'))]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout
 
 
 _axis = st.lists  # shorthand below

@@ -153,7 +153,9 @@ def run(
     """Run every unfinished job of a matrix; a rerun skips finished jobs and repairs damaged ones."""
     import trustmarl_cli
     from trustmarl_cli.errors import UnknownMethodError
-    from trustmarl_cli.plan import check_inputs, expand_matrix
+    from trustmarl_cli.control import available_methods
+    from trustmarl_cli.plan import expand_matrix
+    from trustmarl_cli.run.inputs import check_inputs
     from trustmarl_cli.run.executor import EPISODE_FN_ENV, failed_jobs, job_status, resolve_episode_fn
     from trustmarl_cli.run.store import ensure_writable, failures_dir
     from trustmarl_cli.spec.load import load_matrix
@@ -162,7 +164,7 @@ def run(
     with _user_errors():
         spec = load_matrix(matrix)
         try:
-            job_list = expand_matrix(spec, trustmarl_cli.__version__)
+            job_list = expand_matrix(spec, trustmarl_cli.__version__, known_methods=available_methods())
         except UnknownMethodError as exc:
             raise UnknownMethodError(f"{matrix}: {exc}") from None
         out_dir = out if out is not None else Path("results") / spec.name

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 from itertools import product
 
-from trustmarl_cli import control
 from trustmarl_cli.errors import UnknownMethodError
 from trustmarl_cli.spec.models import JobSpec, MatrixSpec
 
@@ -26,15 +25,13 @@ def check_methods(methods: Iterable[str], known: Iterable[str]) -> None:
             )
 
 
-def expand_matrix(
-    matrix: MatrixSpec, code_version: str, *, known_methods: Iterable[str] | None = None
-) -> list[JobSpec]:
+def expand_matrix(matrix: MatrixSpec, code_version: str, *, known_methods: Iterable[str]) -> list[JobSpec]:
     """Return every job of the matrix, ordered methods x penetrations x densities x seeds.
 
-    `known_methods` defaults to the controller registry; passing it keeps the
-    expansion usable (and testable) without importing any controller.
+    `known_methods` is the controller registry's list, passed in by the caller, so that
+    planning never imports a controller (data flows one way: plan comes before control).
     """
-    known = control.available_methods() if known_methods is None else list(known_methods)
+    known = list(known_methods)
     check_methods(matrix.methods, known)
     return [
         JobSpec(
