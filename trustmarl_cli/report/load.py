@@ -43,6 +43,7 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.run.store import first_line, names_listed
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
 _REPAIR_HINT = "; to repair, run `trustmarl run <matrix> --out {dir}` again (`trustmarl verify {dir}` lists every problem)"
@@ -104,20 +105,20 @@ def _check_file(path: Path, table_dir: Path, schema: pa.Schema) -> str | None:
     try:
         found = pq.read_schema(path)
     except (pa.ArrowException, OSError) as exc:
-        return f"not a readable Parquet file ({_first_line(exc)})"
+        return f"not a readable Parquet file ({first_line(exc)})"
     missing = [field.name for field in schema if field.name not in found.names]
     if missing:
-        return f"foreign file, lacks column(s) {_names(missing)} of this table"
+        return f"foreign file, lacks column(s) {names_listed(missing)} of this table"
     wrong = [
         f"{field.name} is {found.field(field.name).type}, expected {field.type}"
         for field in schema
         if not found.field(field.name).type.equals(field.type)
     ]
     if wrong:
-        return f"foreign file, {_names(wrong)}"
+        return f"foreign file, {names_listed(wrong)}"
     inside = [name for name in PARTITION_SCHEMA.names if name in found.names]
     if inside:
-        return f"foreign file, holds partition key column(s) {_names(inside)} that belong in the path"
+        return f"foreign file, holds partition key column(s) {names_listed(inside)} that belong in the path"
     return None
 
 
@@ -157,7 +158,7 @@ def _read(
             parts.append(_dataset([path], table_dir, full_schema).to_table())
         except (pa.ArrowException, OSError) as exc:
             problems.append(
-                f"skipped {path.relative_to(results_dir).as_posix()}: data unreadable ({_first_line(exc)})"
+                f"skipped {path.relative_to(results_dir).as_posix()}: data unreadable ({first_line(exc)})"
             )
     if not parts:
         return full_schema.empty_table().to_pandas()
@@ -180,13 +181,3 @@ def _report(problems: list[str], warnings_out: list[str] | None) -> None:
         return
     for problem in problems:
         warnings.warn(problem, stacklevel=3)
-
-
-def _names(items: list[str], limit: int = 5) -> str:
-    shown = ", ".join(items[:limit])
-    return shown if len(items) <= limit else f"{shown} (+{len(items) - limit} more)"
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__

@@ -493,14 +493,6 @@ def job_status(out_dir: Path, job: JobSpec) -> JobStatus:
     return JobStatus(job, finished, tuple(problems), tuple(to_move), stale)
 
 
-def _relative(out_dir: Path, problem: Problem) -> str:
-    try:
-        where = problem.path.relative_to(out_dir).as_posix()
-    except ValueError:
-        where = str(problem.path)
-    return f"{where}: {problem.detail}"
-
-
 def _prepare(out_dir: Path, jobs: list[JobSpec]) -> tuple[list[JobSpec], int, tuple[Repair, ...]]:
     """Repair what `job_status` finds; return the jobs to run, the finished count and the repairs.
 

@@ -280,7 +280,8 @@ class EpisodeStepper:
             view = self.observer.view_for(slots)
             own = road.index.neighbors(road.lane)
             partner, leader_gap = np.where(is_cav, own.leader, -1), own.leader_gap
-        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap)
+        # Rewards are the CAV agents' (Eqs 7-13); traffic without CAVs has no agent to reward.
+        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap) if is_cav.any() else None
         state = TrafficState(
             time_s=self.time_s, road=road, params=params, human=human, is_cav=is_cav,
             is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=view,

@@ -189,7 +189,7 @@ def _check_footer(path: Path, table: str, job_id: str) -> tuple[pq.FileMetaData 
         footer = pq.read_metadata(path)
         found = footer.schema.to_arrow_schema()
     except (pa.ArrowException, OSError) as exc:
-        return None, Problem(path, f"not a readable Parquet file ({_first_line(exc)})", job_id)
+        return None, Problem(path, f"not a readable Parquet file ({first_line(exc)})", job_id)
     expected = TABLE_SCHEMAS[table]
     if not found.equals(expected, check_metadata=False):
         other = [name for name, schema in TABLE_SCHEMAS.items() if found.equals(schema, check_metadata=False)]
@@ -199,13 +199,13 @@ def _check_footer(path: Path, table: str, job_id: str) -> tuple[pq.FileMetaData 
         extra = [name for name in found.names if name not in expected.names]
         wrong = [f"{field.name} is {found.field(field.name).type}" for field in expected
                  if field.name in found.names and not found.field(field.name).type.equals(field.type)]
-        parts = [f"missing {_names(missing)}" if missing else "", f"unexpected {_names(extra)}" if extra else "",
-                 _names(wrong) if wrong else ""]
+        parts = [f"missing {names_listed(missing)}" if missing else "", f"unexpected {names_listed(extra)}" if extra else "",
+                 names_listed(wrong) if wrong else ""]
         detail = "; ".join(part for part in parts if part) or "column order or nullability differs"
         return None, Problem(path, f"not the {table} schema ({detail})", job_id)
     others = _foreign_job_ids(footer, found.get_field_index("job_id"), job_id)
     if others:
-        return None, Problem(path, f"holds rows of job {_names(others)}, not of {job_id}", job_id)
+        return None, Problem(path, f"holds rows of job {names_listed(others)}, not of {job_id}", job_id)
     return footer, None
 
 
@@ -248,12 +248,12 @@ def _check_row_counts(footers: Mapping[str, pq.FileMetaData], paths: Mapping[str
     return problems
 
 
-def _names(items: list[str], limit: int = 5) -> str:
+def names_listed(items: list[str], limit: int = 5) -> str:
     shown = ", ".join(items[:limit])
     return shown if len(items) <= limit else f"{shown} (+{len(items) - limit} more)"
 
 
-def _first_line(exc: BaseException) -> str:
+def first_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return text[0] if text else type(exc).__name__
 
@@ -266,7 +266,7 @@ def check_job_spec(out_dir: Path, job_id: str) -> tuple[JobSpec | None, Problem 
     try:
         spec = read_job_spec(path)
     except (OSError, ValueError) as exc:  # pydantic's ValidationError is a ValueError
-        return None, Problem(path, f"unreadable job spec ({_first_line(exc)})", job_id)
+        return None, Problem(path, f"unreadable job spec ({first_line(exc)})", job_id)
     if spec.job_id != job_id:
         return spec, Problem(path, f"spec hashes to {spec.job_id}, not to its name {job_id}", job_id)
     return spec, None
