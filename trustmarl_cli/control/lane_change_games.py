@@ -22,8 +22,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from trustmarl_cli.control.base import TrafficState
-from trustmarl_cli.game import ACCELERATE, CHANGE_LANE, DECELERATE, KEEP, GameDecision, GameParams, LaneChangeSituation
-from trustmarl_cli.game.situation import front_is_safe, lane_speed, planned_ego_accel, rear_is_safe
+from trustmarl_cli.game import (
+    ACCELERATE,
+    CHANGE_LANE,
+    DECELERATE,
+    EGO_CHANGE,
+    KEEP,
+    GameDecision,
+    GameParams,
+    LaneChangeSituation,
+)
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import (
@@ -127,34 +135,23 @@ def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: Ga
     return LaneChangeGames(ego, direction[ego], ~approaching[ego], follower, sit, target)
 
 
-def planned_accelerations(games: LaneChangeGames, params: GameParams) -> tuple[np.ndarray, np.ndarray]:
-    """(change, keep) acceleration the game plans for each ego (`game.situation.planned_ego_accel`) [m/s^2]."""
-    sit = games.situation
-    v_target = lane_speed(sit.target_front_gap_m, sit.target_leader_speed_mps, params)
-    v_current = lane_speed(sit.current_front_gap_m, sit.current_leader_speed_mps, params)
-    return planned_ego_accel(sit, params, v_target, v_current)
+def change_is_safe(state: TrafficState, games: LaneChangeGames, decision: GameDecision) -> np.ndarray:
+    """The metric's margins front and rear at the planned accelerations, plus MOBIL's safety criterion (Eq 4).
 
-
-def follower_planned_accel(games: LaneChangeGames, decision: GameDecision, is_cav: np.ndarray,
-                           params: GameParams) -> np.ndarray:
-    """Acceleration of each ego's follower under its game response; a human is assumed to keep its speed [m/s^2]."""
-    response = decision.follower_response
-    plan = np.where(response == ACCELERATE, params.accel_mps2, np.where(response == DECELERATE, -params.decel_mps2, 0.0))
-    return np.where(games.has_partner & is_cav[np.maximum(games.follower, 0)], plan, 0.0)
-
-
-def change_is_safe(state: TrafficState, games: LaneChangeGames, a_change: np.ndarray, a_follower: np.ndarray,
-                   params: GameParams) -> np.ndarray:
-    """The metric's margins front and rear at the planned accelerations, plus MOBIL's safety criterion (Eq 4)."""
+    The margins are the game's own conflict prediction (`game.situation.predict_outcomes`) in the row of
+    the follower's planned response: a CAV follower's response, except 'change lane', which is judged as
+    holding its speed until it has left; a human follower is assumed to keep its speed.
+    """
     road, ego, target = state.road, games.ego, games.target
-    sit = games.situation
-    front = front_is_safe(sit, params, a_change)
-    rear = rear_is_safe(sit, params, a_change, a_follower[:, None])[:, 0]
+    cav_follower = games.has_partner & state.is_cav[np.maximum(games.follower, 0)]
+    response = decision.follower_response
+    row = np.where(cav_follower & (response != CHANGE_LANE), response, KEEP)
+    margins_hold = ~decision.outcomes.conflict[np.arange(ego.size), row, EGO_CHANGE]
     f = target.follower[ego]
     fs = np.maximum(f, 0)
     new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[ego], road.speed[ego])
     mobil_ok = (f < 0) | ((target.follower_gap[ego] > idm.MIN_GAP) & mobil.is_safe(new_follower))
-    return front & rear & mobil_ok & (target.leader_gap[ego] > idm.MIN_GAP)
+    return margins_hold & mobil_ok & (target.leader_gap[ego] > idm.MIN_GAP)
 
 
 def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,
@@ -165,10 +162,8 @@ def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: G
     its lane drives the keep plan. Either is sent only where it brakes more than SUMO's IDM would,
     capped at the CAV braking limit; elsewhere SUMO's IDM stays in charge (NaN).
     """
-    params = setup.params
-    a_change, a_keep = planned_accelerations(games, params)
-    a_follower = follower_planned_accel(games, decision, state.is_cav, params)
-    safe = change_is_safe(state, games, a_change, a_follower, params)
+    a_change, a_keep = decision.outcomes.planned_change_mps2, decision.outcomes.planned_keep_mps2
+    safe = change_is_safe(state, games, decision)
     go = decision.ego_changes & safe & games.can_change_now
     lateral[games.ego] = np.where(go, games.direction, 0)
     aims = decision.ego_changes & (go | ~games.can_change_now)

@@ -80,6 +80,10 @@ class Outcomes:
     """(N,) speed the target lane allows the ego [m/s]."""
     current_lane_speed_mps: np.ndarray
     """(N,) speed the current lane allows the ego [m/s]."""
+    planned_change_mps2: np.ndarray
+    """(N,) acceleration the ego plans when it changes (before any conflict braking) [m/s^2]."""
+    planned_keep_mps2: np.ndarray
+    """(N,) acceleration the ego plans when it keeps its lane [m/s^2]."""
 
 
 def lane_speed(front_gap_m, leader_speed_mps, params: GameParams) -> np.ndarray:
@@ -189,4 +193,6 @@ def predict_outcomes(sit: LaneChangeSituation, params: GameParams = GameParams()
         follower_leaves=np.stack([leaves, leaves], axis=2),
         target_lane_speed_mps=v_target,
         current_lane_speed_mps=v_current,
+        planned_change_mps2=a_change,
+        planned_keep_mps2=a_keep,
     )

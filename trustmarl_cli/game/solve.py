@@ -14,7 +14,7 @@ import numpy as np
 from trustmarl_cli.game.cooperative import cooperative_payoffs, solve_cooperative
 from trustmarl_cli.game.noncooperative import noncooperative_payoffs, solve_noncooperative, style_probabilities
 from trustmarl_cli.game.params import GameParams
-from trustmarl_cli.game.situation import EGO_CHANGE, LaneChangeSituation, predict_outcomes
+from trustmarl_cli.game.situation import EGO_CHANGE, LaneChangeSituation, Outcomes, predict_outcomes
 from trustmarl_cli.trust.params import TrustParams
 
 TAU = TrustParams().tau  # τ, game-type threshold of Eq 19 (Table 2) [-]
@@ -30,6 +30,8 @@ class GameDecision(NamedTuple):
     """Table 1 row of the follower: 0 accelerate, 1 keep, 2 decelerate, 3 change lane."""
     cooperative: np.ndarray
     """True for a cooperative game (Eqs 20-21), False for non-cooperative (Eqs 22-23)."""
+    outcomes: Outcomes | None = None
+    """The predicted outcomes the decision was taken on (planned accelerations, conflicts)."""
 
 
 def game_is_cooperative(trust_ij, partner_is_cav, trust_ji=None, tau: float = TAU) -> np.ndarray:
@@ -68,7 +70,7 @@ def solve_lane_change_games(sit: LaneChangeSituation, trust_ij, partner_is_cav, 
     p, q = type_probabilities or follower_type_probabilities(trust_ij, partner_is_cav, params)
     ego_non, follower_non = solve_noncooperative(P, Q, p, q, params.noncoop_payoff)
     ego = np.where(cooperative, ego_coop, ego_non)
-    return GameDecision(ego == EGO_CHANGE, np.where(cooperative, follower_coop, follower_non), cooperative)
+    return GameDecision(ego == EGO_CHANGE, np.where(cooperative, follower_coop, follower_non), cooperative, out)
 
 
 def solve_without_trust(sit: LaneChangeSituation, partner_is_cav,

@@ -164,8 +164,9 @@ class TrustObserver:
             self._remember(time_s, road, human, slots)  # nobody judges: all-human traffic costs nothing here
             return TrustObservation.empty(n, view)
         self._local[slots] = np.arange(n)
-        pairs = [self._target_followers(road, human, accel_now), *self._own_lane_roles(time_s, road, human, is_cav,
-                                                                                        slots)]
+        nominal = self._nominal_accel(road, human)
+        pairs = [self._target_followers(road, accel_now, nominal),
+                 *self._own_lane_roles(time_s, road, human, is_cav, slots, nominal)]
         self._local[slots] = -1  # only this step's vehicles are ever mapped
         truster, trusted, role, delta = (np.concatenate(column) for column in zip(*pairs))
         evidence = ~np.isnan(delta)
@@ -184,7 +185,7 @@ class TrustObserver:
         self._remember(time_s, road, human, slots)
         return TrustObservation(truster, trusted, role, delta, updated, partner, view)
 
-    def _target_followers(self, road: RoadState, human: HumanDecisions, accel_now: np.ndarray):
+    def _target_followers(self, road: RoadState, accel_now: np.ndarray, nominal: np.ndarray):
         """Role target_follower: the pairs noted by `note_intents` at the last step, judged now."""
         intents = self._intents
         i, j = self._local[intents.cav], self._local[intents.follower]
@@ -194,12 +195,11 @@ class TrustObserver:
         still = (road.lane[i] != lane) & (road.lane[j] == lane)
         i, j, gap_before = i[still], j[still], gap_before[still]
         gap_now = road.x[i] - road.length[i] - road.x[j]
-        nominal = self._nominal_accel(road, human)
         delta = delta_target_follower(accel_now[j], nominal[j], gap_now, gap_before, road.speed[j], self.evidence)
         return i, j, np.full(i.size, TARGET_FOLLOWER), delta
 
     def _own_lane_roles(self, time_s: float, road: RoadState, human: HumanDecisions, is_cav: np.ndarray,
-                        slots: np.ndarray):
+                        slots: np.ndarray, nominal: np.ndarray):
         """Roles cut_in, leader_brake (j = i's leader) and close_follower (j = i's follower), i a CAV."""
         d_s, own = self.params.scan_range_m, human.own
         cav = np.flatnonzero(is_cav)
@@ -215,7 +215,7 @@ class TrustObserver:
         bi, bj = li[same_leader], lj[same_leader]
         dt = time_s - self._prev_time
         decel = -(road.speed - self._prev_speed[slots]) / dt if dt > 0 else np.full(slots.size, np.nan)
-        brake_delta = delta_leader_brake(np.nan_to_num(decel[bj], nan=0.0), self._brake_reason(road, human, decel)[bj],
+        brake_delta = delta_leader_brake(np.nan_to_num(decel[bj], nan=0.0), self._brake_reason(human, decel, nominal)[bj],
                                          self.evidence)
         # --- j = the follower within the scan range, the same one as at the last step
         has_follower = (own.follower[cav] >= 0) & (own.follower_gap[cav] <= d_s)
@@ -233,13 +233,13 @@ class TrustObserver:
         gap, speed_ahead = with_lane_end_obstacle(road, human.own.leader_gap, leader_speed(road, human.own.leader))
         return idm.idm_acceleration(road.speed, gap, speed_ahead)
 
-    def _brake_reason(self, road: RoadState, human: HumanDecisions, decel: np.ndarray) -> np.ndarray:
+    def _brake_reason(self, human: HumanDecisions, decel: np.ndarray, nominal: np.ndarray) -> np.ndarray:
         """Whether each vehicle's own situation asked for braking: nominal IDM, its leader braking, or a merger."""
         level = self.evidence.reason_brake_mps2
         own = human.own
         ahead_brakes = np.where(own.leader >= 0, decel[np.maximum(own.leader, 0)], 0.0)
         with np.errstate(invalid="ignore"):
-            return (-self._nominal_accel(road, human) >= level) | (ahead_brakes >= level) | human.merge_encounter
+            return (-nominal >= level) | (ahead_brakes >= level) | human.merge_encounter
 
     @staticmethod
     def _partners(human: HumanDecisions, is_cav: np.ndarray, watched) -> np.ndarray:
