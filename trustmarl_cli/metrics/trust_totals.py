@@ -48,7 +48,9 @@ class TrustTotals:
         """δ observations of one step: the trusted vehicle's group, role, δ and the updated T_ij."""
         if not delta.size:
             return
-        np.add.at(self.role_delta_counts, (role, group, delta.astype(np.int64)), 1)
+        flat = (role * N_GROUPS + group) * 2 + delta.astype(np.int64)
+        self.role_delta_counts += np.bincount(flat, minlength=self.role_delta_counts.size).reshape(
+            self.role_delta_counts.shape)
         k = self._interval(time_s)
         if k < 0:
             return

@@ -178,9 +178,9 @@ class TrustObserver:
         updated = np.empty(delta.size)
         for r in range(len(ROLES)):  # a pair may be judged in several roles: one Eq 17 update per role
             mine = np.flatnonzero(role == r)
-            if mine.size:
+            if mine.size:  # within a role each CAV judges one neighbour at most, so pairs are unique
                 updated[mine] = observe_interactions(self.memory, ri[mine], rj[mine], delta[mine],
-                                                     self.params.alpha_hat)
+                                                     self.params.alpha_hat, check_unique=False)
         partner = self._partners(human, is_cav, pairs[0][:2])
         self._remember(time_s, road, human, slots)
         return TrustObservation(truster, trusted, role, delta, updated, partner, view)

@@ -106,14 +106,15 @@ class PairMemory:
         self._table = grown
 
 
-def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float = _DEFAULTS.alpha_hat) -> np.ndarray:
+def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float = _DEFAULTS.alpha_hat, *,
+                         check_unique: bool = True) -> np.ndarray:
     """Eq 17 applied to remembered trust: look up T_ij, update with δ, write back, return the new T_ij.
 
-    Each pair must appear at most once per call: combine the δ of a pair's several
-    roles (e.g. with np.minimum) before calling.
+    Each pair must appear at most once per call (one call per interaction role, or combine
+    a pair's δ first); callers whose pairs are unique by construction may skip the check.
     """
     i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
-    if i.size:
+    if check_unique and i.size:
         keys = np.sort(i * (int(j.max()) + 1) + j)
         if np.any(keys[1:] == keys[:-1]):
             raise ValueError("observe_interactions: a pair (i, j) appears more than once")
