@@ -37,7 +37,7 @@ class TenHertz:
 
 def test_a_controller_may_decide_every_step_between_human_model_steps(monkeypatch):
     controller = TenHertz()
-    monkeypatch.setattr(episode_module, "build_controller", lambda method: controller)
+    monkeypatch.setattr(episode_module, "build_controller", lambda method, policy=None: controller)
     tables = episode_module.run_episode(_job(method="human", penetration=50, density=900, duration_s=120))
     assert controller.full > 50
     assert controller.light == pytest.approx(9 * controller.full, rel=0.05)  # nine 0.1 s steps per 1 s step

@@ -45,40 +45,77 @@ def drive(stepper: EpisodeStepper, controller: Controller) -> float:
     return stepper.time_s
 
 
+class OpenEpisode:
+    """A job's episode, set up and running: its stepper, plus what the tables are built from.
+
+    Used as a context manager by `run_episode` and by the learners' environment (train/env.py),
+    so both run the same scenario, demand, drivers, recorder and tables.
+    """
+
+    def __init__(self, job: JobSpec, wall_budget_s: float | None = None, controller_interval_s: float | None = None):
+        self.job = job
+        self.started = time.perf_counter()
+        scenario = job.scenario
+        net = build_network(scenario.geometry)
+        self.lanes = read_lane_geometry(net)
+        self.clock = EpisodeClock.for_scenario(scenario, wall_budget_s)
+        self.plan = plan_job_demand(job, self.clock.hard_end_s)
+        self.fleet = Fleet(self.plan, scenario.drivers)
+        self.recorder = VehicleRecorder(scenario.step_length_s)
+        self.recorder.reserve(self.plan.size)
+        self._tmp = tempfile.TemporaryDirectory(prefix="trustmarl-")
+        self.workdir = Path(self._tmp.name)
+        write_inputs(job, self.plan, self.lanes, self.workdir)
+        self.session = SumoSession(sumo_arguments(job, net, self.workdir, self.clock.hard_end_s + 1.0))
+        self._controller_interval_s = controller_interval_s
+        self.stepper: EpisodeStepper | None = None
+        self.sumo_out: EpisodeOutputs | None = None
+
+    def __enter__(self) -> OpenEpisode:
+        try:
+            self.session.__enter__()
+            self.stepper = EpisodeStepper(self.session, self.fleet, LaneTable.build(self.lanes), self.recorder,
+                                          self.job.scenario, self.clock, self._controller_interval_s)
+        except BaseException:
+            self._tmp.cleanup()
+            raise
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        try:
+            self.session.__exit__(*exc_info)
+            if exc_info[0] is None:
+                workdir = self.workdir
+                self.sumo_out = EpisodeOutputs(
+                    trips=outputs.read_tripinfo(workdir / "tripinfo.xml"),
+                    collisions=outputs.read_collisions(workdir / "collisions.xml"),
+                    loops=outputs.read_loops(workdir / "loops.xml"),
+                    statistics=outputs.read_statistics(workdir / "statistics.xml"),
+                )
+        finally:
+            self._tmp.cleanup()
+
+    def tables(self) -> dict[str, pa.Table]:
+        """The episode's tables; call after the context has closed (SUMO's output files are read then)."""
+        job, scenario = self.job, self.job.scenario
+        return build_tables(
+            job=job, roster=self.fleet.roster(), recorder=self.recorder, sumo_out=self.sumo_out,
+            routes=RouteGeometry.from_lanes(self.lanes, scenario.geometry), simulated_s=self.stepper.time_s,
+            wall_time_s=time.perf_counter() - self.started, code_version=trustmarl_cli.__version__,
+            sumo_version=sumo_version(), trust_means=self.stepper.totals.episode_means(),
+            trust_intervals=self.stepper.totals.interval_columns(),
+        )
+
+
 def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
     """Run one job in SUMO and return its episodes, vehicles, flows and trust tables.
 
     wall_budget_s bounds the episode's wall-clock time: past it the episode
     raises SimulationError, so one runaway job cannot hold a worker forever.
     """
-    started = time.perf_counter()
-    scenario = job.scenario
-    net = build_network(scenario.geometry)
-    lanes = read_lane_geometry(net)
-    clock = EpisodeClock.for_scenario(scenario, wall_budget_s)
-    controller = build_controller(job.method)
-    controller.reset(job.seed, scenario)
-    plan = plan_job_demand(job, clock.hard_end_s)
-    fleet = Fleet(plan, scenario.drivers)
-    recorder = VehicleRecorder(scenario.step_length_s)
-    recorder.reserve(plan.size)
-    with tempfile.TemporaryDirectory(prefix="trustmarl-") as tmp:
-        workdir = Path(tmp)
-        write_inputs(job, plan, lanes, workdir)
-        with SumoSession(sumo_arguments(job, net, workdir, clock.hard_end_s + 1.0)) as session:
-            stepper = EpisodeStepper(session, fleet, LaneTable.build(lanes), recorder, scenario, clock,
-                                     getattr(controller, "decision_interval_s", None))
-            simulated = drive(stepper, controller)
-        sumo_out = EpisodeOutputs(
-            trips=outputs.read_tripinfo(workdir / "tripinfo.xml"),
-            collisions=outputs.read_collisions(workdir / "collisions.xml"),
-            loops=outputs.read_loops(workdir / "loops.xml"),
-            statistics=outputs.read_statistics(workdir / "statistics.xml"),
-        )
-    return build_tables(
-        job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out,
-        routes=RouteGeometry.from_lanes(lanes, scenario.geometry), simulated_s=simulated,
-        wall_time_s=time.perf_counter() - started, code_version=trustmarl_cli.__version__,
-        sumo_version=sumo_version(), trust_means=stepper.totals.episode_means(),
-        trust_intervals=stepper.totals.interval_columns(),
-    )
+    controller = build_controller(job.method, job.policy)
+    controller.reset(job.seed, job.scenario)
+    episode = OpenEpisode(job, wall_budget_s, getattr(controller, "decision_interval_s", None))
+    with episode:
+        drive(episode.stepper, controller)
+    return episode.tables()

@@ -200,6 +200,10 @@ class ScenarioSpec(_Frozen):
     pet_conflict_s: float = Field(1.0, gt=0.0, le=10.0, description="PET below this is a conflict [s]")
     cav_scan_range_m: float = Field(100.0, gt=0.0, le=1_000.0, description="CAV communication range d_s [m]")
     trust: TrustSpec = Field(default_factory=TrustSpec)
+    policy_decision_interval_s: float = Field(
+        0.1, gt=0.0, le=5.0,
+        description="decision interval of the learned methods' longitudinal actions (paper: 10 Hz) [s]",
+    )
     sim_time_budget_s: float | None = Field(
         None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
     )
@@ -220,6 +224,13 @@ class ScenarioSpec(_Frozen):
         return self.warmup_s + self.duration_s
 
 
+class PolicyRef(_Frozen):
+    """A learned method's checkpoint: its path and the sha256 of its bytes (part of the job's identity)."""
+
+    path: str = Field(min_length=1, description="checkpoint file, relative to the working directory or absolute")
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$", description="content hash of the checkpoint file")
+
+
 class MatrixSpec(_Frozen):
     """An experiment matrix: methods x penetrations x densities x seeds."""
 
@@ -229,6 +240,9 @@ class MatrixSpec(_Frozen):
     densities: list[VehiclesPerHour] = Field(min_length=1, description="total demand [veh/h]")
     seeds: list[Seed] = Field(min_length=1)
     scenario: ScenarioSpec = Field(default_factory=ScenarioSpec)
+    policies: dict[MethodName, str] = Field(
+        default_factory=dict, description="learned method -> checkpoint path (default: policies/<method>/policy.pt)"
+    )
 
     @model_validator(mode="after")
     def _no_duplicates(self) -> MatrixSpec:
@@ -248,11 +262,12 @@ class JobSpec(_Frozen):
     seed: Seed
     scenario: ScenarioSpec
     code_version: str
+    policy: PolicyRef | None = None  # learned methods only: which checkpoint drives the CAVs
 
     @property
     def job_id(self) -> str:
-        """Content hash of the full spec: same spec, same id, same results."""
-        payload = json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """Content hash of the full spec: same spec, same id, same results (a policy's hash included)."""
+        payload = json.dumps(self.model_dump(mode="json", exclude_none=True), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
     @property

@@ -96,6 +96,7 @@ class AgentRewards:
     cooperative: np.ndarray  # R^coop, Eq 12
     cooperation_factor: np.ndarray  # λ, Eq 13
     total: np.ndarray  # R, Eq 7
+    cooperative_uniform: np.ndarray  # Eq 12 with every T_ij = T(0): the cooperative reward without trust
 
 
 def agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, partner_trust,
@@ -111,4 +112,5 @@ def agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, p
     neighbour_mean = mean_neighbour_trust(pair_i, pair_trust, r_self.size)
     lam = cooperation_factor(trust_for_cooperation_factor(partner_trust, neighbour_mean, params.initial_trust),
                              params.tau)
-    return AgentRewards(r_self, r_coop, lam, total_reward(r_self, r_coop, lam))
+    uniform = cooperative_reward(pair_i, pair_j, np.full(pair_i.shape, params.initial_trust), r_self)
+    return AgentRewards(r_self, r_coop, lam, total_reward(r_self, r_coop, lam), uniform)

@@ -1,0 +1,227 @@
+"""The four learned methods: one policy (MASAC by default) plus, per method, trust and the games or not.
+
+| method | trust inputs and reward weights | game gates lane changes | reward |
+|---|---|---|---|
+| `trust-marl` | T_ij (Eq 17) | trust-typed game (Eq 19) | Eq 7 with trust (λ of Eq 13, Eq 12 trust-weighted) |
+| `marl` | constant T(0) | no | Eq 7 with uniform weights and λ = λ(T(0)) |
+| `marl-gt` | constant T(0) | game typed by the partner (CAV: cooperative) | as `marl` |
+| `noncoop-marl` | constant T(0) | no | R^self only (λ = 0), independent critic (ref [58]) |
+
+All four see the same observation layout (Eq 14) and act with the same hybrid action
+(Section 3.1.2); only the training paradigm differs, as in the paper. Coupling with the game
+(docs/decisions/learning.md): the policy proposes the lateral action; where a method has a game,
+a proposed change goes ahead only if the game approves it and its margins hold; without a game,
+only the margins (MOBIL's safety criterion and s0 front and rear) are checked. The mandatory merge
+is always proposed for a CAV on the acceleration lane, so the policy's lateral choice there is
+only when, never whether. Lateral decisions are taken at the human-model steps (1 s), where the
+games run; the longitudinal acceleration at every policy step (`policy_decision_interval_s`).
+
+torch is imported only when a policy is loaded (`learn.policy`), never at import time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from trustmarl_cli.control.base import Actions, TrafficState
+from trustmarl_cli.control.lane_change_games import (
+    GameSetup,
+    apply_ego_decisions,
+    apply_follower_responses,
+    find_lane_change_games,
+    game_counts,
+)
+from trustmarl_cli.errors import CheckpointError
+from trustmarl_cli.game import solve_lane_change_games, solve_without_trust
+from trustmarl_cli.learn.observation import build_observations, to_action_indices, to_lateral_codes
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.spec.models import PolicyRef
+from trustmarl_cli.traffic import idm, mobil
+from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, lane_change_allowed
+from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.rewards import AgentRewards, cooperation_factor
+
+POLICY_DIR = Path("policies")  # shipped checkpoints: policies/<method>/policy.pt
+
+
+@dataclass(frozen=True)
+class LearnedMethod:
+    """What distinguishes the learned methods (Table 3 rows and ref [58])."""
+
+    name: str
+    uses_trust: bool  # trust values as inputs and in the reward weights
+    uses_game: bool  # the game gates proposed lane changes
+    cooperative: bool  # the reward has a cooperative part; False: self reward only, independent critic
+    algorithm: str = "masac"
+
+
+LEARNED_METHODS = {
+    "trust-marl": LearnedMethod("trust-marl", uses_trust=True, uses_game=True, cooperative=True),
+    "marl": LearnedMethod("marl", uses_trust=False, uses_game=False, cooperative=True),
+    "marl-gt": LearnedMethod("marl-gt", uses_trust=False, uses_game=True, cooperative=True),
+    "noncoop-marl": LearnedMethod("noncoop-marl", uses_trust=False, uses_game=False, cooperative=False),
+}
+
+
+def default_policy_path(method: str) -> Path:
+    return POLICY_DIR / method / "policy.pt"
+
+
+class ConstantTrust:
+    """Trust inputs of the methods without trust: every pair at T(0)."""
+
+    def __init__(self, initial_trust: float):
+        self.initial_trust = initial_trust
+
+    def between(self, i, j) -> np.ndarray:
+        return np.full(np.asarray(i).shape, self.initial_trust)
+
+
+def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarray, params: TrustParams) -> np.ndarray:
+    """Each agent's reward under its method (table above), for vehicle rows `rows` [-]."""
+    if not method.cooperative:
+        return rewards.self_reward[rows]
+    if method.uses_trust:
+        return rewards.total[rows]
+    lam = float(cooperation_factor(params.initial_trust, params.tau))
+    return (1.0 - lam) * rewards.self_reward[rows] + lam * rewards.cooperative_uniform[rows]
+
+
+def agent_observations(state: TrafficState, cav_index: np.ndarray, method: LearnedMethod, game_hint: np.ndarray,
+                       params: TrustParams) -> tuple[np.ndarray, np.ndarray]:
+    """Eq 14 observations and lateral masks of the CAVs under a method's trust inputs."""
+    trust = state.trust if (method.uses_trust and state.trust is not None) else ConstantTrust(params.initial_trust)
+    accel = state.accel if state.accel is not None else np.zeros(state.road.x.size)
+    return build_observations(state.road, accel, cav_index, state.is_cav, trust.between, game_hint,
+                              params.scan_range_m)
+
+
+class LateralGate:
+    """Turns proposed lateral actions into executed ones: mandatory merges, the game, the margins."""
+
+    def __init__(self, method: LearnedMethod, scenario: ScenarioSpec):
+        self.method = method
+        self.setup = GameSetup.for_scenario(scenario)
+        self.trust_params = TrustParams.for_scenario(scenario)
+
+    def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
+        """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input."""
+        hint = np.zeros(cav_index.size)
+        if not self.method.uses_game or state.human is None:
+            return hint
+        lateral = np.zeros(state.road.x.size, dtype=np.int8)
+        accel = np.full(state.road.x.size, np.nan)
+        games = find_lane_change_games(state, cav_index, self.setup)
+        if games is not None:
+            apply_ego_decisions(state, games, self._solve(state, games), self.setup, accel, lateral)
+        return lateral[cav_index].astype(float)
+
+    def _solve(self, state: TrafficState, games):
+        partner = games.has_partner
+        f = np.maximum(games.follower, 0)
+        partner_cav = partner & state.is_cav[f]
+        if not self.method.uses_trust:
+            return solve_without_trust(games.situation, partner_cav, self.setup.params)
+        trust = state.trust
+        t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
+        t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
+        return solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, self.setup.params, trust.tau)
+
+    def execute(self, state: TrafficState, cav_index: np.ndarray, proposed: np.ndarray,
+                accel: np.ndarray) -> Actions:
+        """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2]."""
+        n = state.road.x.size
+        lateral = np.zeros(n, dtype=np.int8)
+        if state.human is None:  # lane changes only at the human-model (game) steps
+            return Actions(accel=accel, lateral=lateral[cav_index])
+        road = state.road
+        want = np.zeros(n, dtype=np.int8)
+        want[cav_index] = proposed
+        merging = (road.lane == ACCEL_LANE) & lane_change_allowed(road, LEFT)
+        want[cav_index] = np.where(merging[cav_index], LEFT, want[cav_index])
+        full_accel = np.full(n, np.nan)
+        full_accel[cav_index] = accel
+        n_games = n_coop = 0
+        if self.method.uses_game:
+            proposing = cav_index[want[cav_index] != 0]
+            human = state.human
+            # The game's egos are the CAVs whose policy proposes a change (or must merge).
+            gated = replace(state, human=replace(human, lateral=want))
+            games = find_lane_change_games(gated, proposing, self.setup)
+            decision = None
+            if games is not None:
+                decision = self._solve(gated, games)
+                apply_ego_decisions(gated, games, decision, self.setup, full_accel, lateral)
+                apply_follower_responses(gated, games, decision, self.setup, full_accel, lateral)
+            n_games, n_coop = game_counts(games, decision)
+        else:
+            lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
+        return Actions(accel=full_accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
+                       n_cooperative_games=n_coop)
+
+    @staticmethod
+    def _margins_hold(state: TrafficState, cav_index: np.ndarray, direction: np.ndarray) -> np.ndarray:
+        """MOBIL's safety criterion (Eq 4, nominal IDM) and s0 front and rear in the target lane."""
+        road = state.road
+        lanes = road.lane.copy()
+        lanes[cav_index] = road.lane[cav_index] + direction
+        target = road.index.neighbors(lanes)
+        f = target.follower[cav_index]
+        fs = np.maximum(f, 0)
+        new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[cav_index], road.speed[cav_index])
+        rear = (f < 0) | ((target.follower_gap[cav_index] > idm.MIN_GAP) & mobil.is_safe(new_follower))
+        return (direction != 0) & rear & (target.leader_gap[cav_index] > idm.MIN_GAP)
+
+
+class LearnedController:
+    """A registered learned method: a trained policy (checkpoint) plus its method's trust and game."""
+
+    def __init__(self, method: str, policy: PolicyRef | None = None):
+        self.method = LEARNED_METHODS[method]
+        self.policy = policy
+        self.runner = None
+        self.decision_interval_s = ScenarioSpec().policy_decision_interval_s
+
+    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
+        from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
+        from trustmarl_cli.learn.policy import PolicyRunner  # torch, lazily
+
+        path = Path(self.policy.path) if self.policy is not None else default_policy_path(self.method.name)
+        if not path.is_file():
+            raise CheckpointError(f"{path}: checkpoint of method {self.method.name!r} not found "
+                                  f"(train one with `trustmarl train --method {self.method.name}`)")
+        self.runner = PolicyRunner.from_checkpoint(path, expect_method=self.method.name,
+                                                   expect_layout=OBSERVATION_LAYOUT)
+        self.runner.reset(0)
+        self.gate = LateralGate(self.method, scenario)
+        self.decision_interval_s = scenario.policy_decision_interval_s
+        self._hint = np.zeros(0)
+        self._hint_slot = np.zeros(0, dtype=np.int64)
+
+    def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
+        slots = state.slot[cav_index]
+        hint = self._game_hint(state, cav_index, slots)
+        obs, mask = agent_observations(state, cav_index, self.method, hint, self.gate.trust_params)
+        lateral_idx, accel = self.runner.act(slots, obs, mask)
+        return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
+
+    def _game_hint(self, state: TrafficState, cav_index: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """The game's recommendation, computed at the game steps and held by vehicle slot in between."""
+        if state.human is not None:
+            self._hint, self._hint_slot = self.gate.recommend(state, cav_index), slots
+            return self._hint
+        known = np.zeros(slots.size)
+        if self._hint_slot.size:
+            order = np.argsort(self._hint_slot)
+            pos = np.searchsorted(self._hint_slot[order], slots)
+            pos = np.minimum(pos, order.size - 1)
+            hit = self._hint_slot[order][pos] == slots
+            known[hit] = self._hint[order][pos[hit]]
+        return known
+
+
+__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards",
+           "to_action_indices"]
