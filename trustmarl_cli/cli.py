@@ -155,7 +155,7 @@ def run(
     from trustmarl_cli.errors import UnknownMethodError
     from trustmarl_cli.control import available_methods
     from trustmarl_cli.plan import expand_matrix
-    from trustmarl_cli.run.inputs import check_inputs
+    from trustmarl_cli.run.inputs import check_inputs, resolve_policies
     from trustmarl_cli.run.executor import EPISODE_FN_ENV, failed_jobs, job_status, resolve_episode_fn
     from trustmarl_cli.run.store import ensure_writable, failures_dir
     from trustmarl_cli.spec.load import load_matrix
@@ -164,7 +164,8 @@ def run(
     with _user_errors():
         spec = load_matrix(matrix)
         try:
-            job_list = expand_matrix(spec, trustmarl_cli.__version__, known_methods=available_methods())
+            job_list = expand_matrix(spec, trustmarl_cli.__version__, known_methods=available_methods(),
+                                     policies=resolve_policies(spec.methods, spec.policies))
         except UnknownMethodError as exc:
             raise UnknownMethodError(f"{matrix}: {exc}") from None
         out_dir = out if out is not None else Path("results") / spec.name
@@ -345,6 +346,57 @@ def report(
     with _user_errors():
         report_md = build_report(results_dir, out if out is not None else results_dir / "report")
     Console().print(str(report_md), highlight=False, soft_wrap=True)
+
+
+@app.command()
+def train(
+    stage: Annotated[str, typer.Option("--stage", help="curriculum (all stages in order) or one stage: 1-5")] = "curriculum",
+    algo: Annotated[str, typer.Option("--algo", help="learner: masac, maddpg, mappo or maa2c")] = "masac",
+    method: Annotated[str, typer.Option("--method", help="learned method: trust-marl, marl, marl-gt, noncoop-marl")] = "trust-marl",
+    seed: Annotated[int, typer.Option("--seed", min=0, help="training seed (networks, exploration, episodes)")] = 0,
+    steps: Annotated[int, typer.Option("--steps", min=1, help="decision steps per stage")] = 20_000,
+    out: Annotated[Path | None, typer.Option("--out", help="output folder [default: policies/<method>]")] = None,
+) -> None:
+    """Train a learned method's policy with the curriculum of Section 5.2; rerun the same command to resume."""
+    from trustmarl_cli.control.learned import LEARNED_METHODS
+    from trustmarl_cli.errors import SpecError
+    from trustmarl_cli.learn.algos import ALGORITHMS
+    from trustmarl_cli.train.curriculum import STAGES, TrainSpec
+    from trustmarl_cli.train.curriculum import train as run_training
+
+    console = Console()
+    with _user_errors():
+        if method not in LEARNED_METHODS:
+            raise SpecError(f"--method: {method!r} is not a learned method ({', '.join(LEARNED_METHODS)})")
+        if algo not in ALGORITHMS:
+            raise SpecError(f"--algo: unknown learner {algo!r} ({', '.join(ALGORITHMS)})")
+        if stage != "curriculum" and stage not in STAGES:
+            raise SpecError(f"--stage: {stage!r} is neither 'curriculum' nor one of {', '.join(STAGES)}")
+        spec = TrainSpec(method=method, algorithm=algo, stage=stage, seed=seed, steps=steps,
+                         out=out if out is not None else Path("policies") / method)
+        n_stages = len(spec.stages())
+        with Progress(
+            TextColumn("{task.fields[stage]}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+            TextColumn("reward {task.fields[reward]}"), console=console,
+        ) as progress:
+            task = progress.add_task("train", total=n_stages * steps, stage="stage ?", reward="-")
+            done_before = {"steps": 0}
+
+            def on_episode(row: dict) -> None:
+                index = spec.stages().index(row["stage"])
+                progress.update(task, completed=index * steps + min(row["stage_steps"], steps),
+                                stage=f"stage {row['stage']}", reward=f"{row['episode_reward']:.3f}")
+                done_before["steps"] = row["env_steps"]
+
+            try:
+                result = run_training(spec, on_episode=on_episode)
+            except KeyboardInterrupt:
+                Console(stderr=True).print(
+                    f"[yellow]interrupted:[/yellow] the last checkpoint in {escape(str(spec.out))} is kept; "
+                    "rerun the same command to resume", highlight=False, soft_wrap=True)
+                raise typer.Exit(code=EXIT_INTERRUPTED) from None
+    console.print(f"trained {method} with {algo}, seed {seed}: stages {', '.join(result.done_stages)}; "
+                  f"policy in {spec.out / 'policy.pt'}", highlight=False, soft_wrap=True)
 
 
 @app.command()

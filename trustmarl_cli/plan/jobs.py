@@ -12,7 +12,7 @@ from collections.abc import Iterable
 from itertools import product
 
 from trustmarl_cli.errors import UnknownMethodError
-from trustmarl_cli.spec.models import JobSpec, MatrixSpec
+from trustmarl_cli.spec.models import JobSpec, MatrixSpec, PolicyRef
 
 
 def check_methods(methods: Iterable[str], known: Iterable[str]) -> None:
@@ -25,12 +25,15 @@ def check_methods(methods: Iterable[str], known: Iterable[str]) -> None:
             )
 
 
-def expand_matrix(matrix: MatrixSpec, code_version: str, *, known_methods: Iterable[str]) -> list[JobSpec]:
+def expand_matrix(matrix: MatrixSpec, code_version: str, *, known_methods: Iterable[str],
+                  policies: dict[str, PolicyRef] | None = None) -> list[JobSpec]:
     """Return every job of the matrix, ordered methods x penetrations x densities x seeds.
 
     `known_methods` is the controller registry's list, passed in by the caller, so that
     planning never imports a controller (data flows one way: plan comes before control).
+    `policies` gives each learned method its checkpoint (`run.inputs.resolve_policies`).
     """
+    policies = policies or {}
     known = list(known_methods)
     check_methods(matrix.methods, known)
     return [
@@ -41,6 +44,7 @@ def expand_matrix(matrix: MatrixSpec, code_version: str, *, known_methods: Itera
             seed=seed,
             scenario=matrix.scenario,
             code_version=code_version,
+            policy=policies.get(method),
         )
         for method, penetration, density, seed in product(
             matrix.methods, matrix.penetrations, matrix.densities, matrix.seeds

@@ -266,8 +266,15 @@ class JobSpec(_Frozen):
 
     @property
     def job_id(self) -> str:
-        """Content hash of the full spec: same spec, same id, same results (a policy's hash included)."""
-        payload = json.dumps(self.model_dump(mode="json", exclude_none=True), sort_keys=True, separators=(",", ":"))
+        """Content hash of the full spec: same spec, same id, same results.
+
+        A learned method's checkpoint enters by its content hash, not its path: the same policy
+        moved elsewhere is the same job, a retrained one is another.
+        """
+        spec = self.model_dump(mode="json", exclude_none=True)
+        if "policy" in spec:
+            spec["policy"] = {"sha256": spec["policy"]["sha256"]}
+        payload = json.dumps(spec, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
     @property

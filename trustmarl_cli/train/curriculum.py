@@ -1,0 +1,272 @@
+"""Curriculum training of the learned methods (Section 5.2), resumable with the same command.
+
+Stages (Section 5.2): 1: 300 veh/h, 100 % CAV; 2: 300 veh/h, 70 %; 3: 600 veh/h, 50 %;
+4: 900 veh/h, 30 % and 70 % (alternating); 5: a randomized replay of densities and
+compositions. `--stage N` runs one stage starting from the previous stage's checkpoint;
+`curriculum` runs them all in order.
+
+Training episodes are short SUMO episodes on a shorter corridor (`TrainingSetup`), each with
+its own seed drawn from the training seed. The output folder holds:
+- `policy.pt`: the latest policy checkpoint (weights + JSON spec), and `stage<N>.pt` per stage;
+- `training_state.pt`: everything needed to resume (weights, optimizers, replay, RNG states);
+- `progress.json`: where the curriculum stands; `training.parquet`: one row per episode.
+Checkpoints are written at episode boundaries, every `checkpoint_every` episodes; an
+interrupted run resumes from the last one and repeats only the episode in progress, so the
+same seed and steps give the same checkpoint whether or not the run was interrupted (one thread).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from trustmarl_cli.errors import CheckpointError, SpecError
+
+STAGES = ("1", "2", "3", "4", "5")
+STAGE_CELLS = {  # (density veh/h, CAV penetration %) per stage; stage 5 draws its cells
+    "1": ((300.0, 100.0),),
+    "2": ((300.0, 70.0),),
+    "3": ((600.0, 50.0),),
+    "4": ((900.0, 30.0), (900.0, 70.0)),
+}
+RANDOM_DENSITIES = (300.0, 450.0, 600.0, 750.0, 900.0)  # stage 5 draws from these [veh/h]
+RANDOM_PENETRATIONS = (30.0, 50.0, 70.0, 100.0)  # ... and these [%]
+EPISODE_SEED_STRIDE = 100_000  # episode seeds: training seed * stride + stage * 10_000 + episode
+
+
+@dataclass(frozen=True)
+class TrainingSetup:
+    """The short episodes training runs on (ours; docs/decisions/learning.md)."""
+
+    mainline_length_m: float = 3_000.0
+    """A 3 km corridor: the merge and 1.2 km of approach, so episodes are minutes, not hours [m]."""
+    merge_position_m: float = 1_200.0
+    """Start of the acceleration lane [m]."""
+    warmup_s: float = 60.0
+    """Simulated time before the episode's collection window (agents act from the start) [s]."""
+    duration_s: float = 240.0
+    """Collection window; the episode ends when it does (no drain) [s]."""
+    decision_interval_s: float = 0.1
+    """The policy's decision interval (10 Hz, the paper's rate) [s]."""
+
+
+@dataclass(frozen=True)
+class TrainSpec:
+    method: str
+    algorithm: str = "masac"
+    stage: str = "curriculum"  # "curriculum" or one of STAGES
+    seed: int = 0
+    steps: int = 20_000  # decision steps per stage
+    out: Path = Path("policies/trust-marl")
+    checkpoint_every: int = 1  # episodes between checkpoints
+    setup: TrainingSetup = field(default_factory=TrainingSetup)
+    learner_config: object | None = None  # learn.config.LearnerConfig; None: its defaults (Table 2 and ours)
+
+    def stages(self) -> tuple[str, ...]:
+        return STAGES if self.stage == "curriculum" else (self.stage,)
+
+
+@dataclass
+class Progress:
+    """Where a training run stands (progress.json)."""
+
+    method: str
+    algorithm: str
+    seed: int
+    stage: str
+    episode: int = 0  # episodes finished in this stage
+    stage_steps: int = 0  # decision steps in this stage
+    done_stages: list[str] = field(default_factory=list)
+
+
+def _scenario(setup: TrainingSetup):
+    from trustmarl_cli.spec.models import GeometrySpec, ScenarioSpec
+
+    return ScenarioSpec(
+        geometry=GeometrySpec(mainline_length_m=setup.mainline_length_m, merge_position_m=setup.merge_position_m),
+        warmup_s=setup.warmup_s, duration_s=setup.duration_s, max_drain_s=0.0,
+        policy_decision_interval_s=setup.decision_interval_s,
+    )
+
+
+def episode_cell(stage: str, seed: int, episode: int) -> tuple[float, float, int]:
+    """(density, penetration, episode seed) of one training episode, from the training seed alone."""
+    episode_seed = seed * EPISODE_SEED_STRIDE + int(stage) * 10_000 + episode
+    if stage in STAGE_CELLS:
+        cells = STAGE_CELLS[stage]
+        density, penetration = cells[episode % len(cells)]
+    else:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, int(stage), episode]))
+        density, penetration = float(rng.choice(RANDOM_DENSITIES)), float(rng.choice(RANDOM_PENETRATIONS))
+    return density, penetration, episode_seed
+
+
+def _paths(out: Path) -> dict[str, Path]:
+    return {"policy": out / "policy.pt", "state": out / "training_state.pt", "progress": out / "progress.json",
+            "curves": out / "training.parquet"}
+
+
+def _write_json_atomic(path: Path, payload: dict) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _append_curves(path: Path, rows: list[dict]) -> None:
+    import pandas as pd
+
+    frame = pd.DataFrame(rows)
+    if path.exists():  # an episode repeated after an interruption replaces its earlier row
+        frame = pd.concat([pd.read_parquet(path), frame], ignore_index=True)
+        frame = frame.drop_duplicates(subset=["stage", "episode"], keep="last")
+    tmp = path.with_suffix(".parquet.tmp")
+    frame.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def _previous_stage_policy(spec: TrainSpec, stage: str) -> Path | None:
+    index = STAGES.index(stage)
+    if index == 0:
+        return None
+    previous = spec.out / f"stage{STAGES[index - 1]}.pt"
+    if not previous.is_file():
+        raise CheckpointError(f"{previous}: stage {stage} starts from stage {STAGES[index - 1]}'s checkpoint; "
+                              f"train that stage first (`trustmarl train --stage {STAGES[index - 1]}`)")
+    return previous
+
+
+def _learner_for(spec: TrainSpec, stage: str, progress: Progress):
+    """Resume from training_state.pt, else start from the previous stage's policy, else from scratch."""
+    from trustmarl_cli.learn.algos import build_learner
+    from trustmarl_cli.learn.checkpoint import TRAINING, learner_from_checkpoint, load_checkpoint
+    from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
+
+    paths = _paths(spec.out)
+    if paths["state"].is_file() and progress.stage == stage and progress.episode > 0:
+        ckpt = load_checkpoint(paths["state"], expect_method=spec.method, expect_layout=OBSERVATION_LAYOUT,
+                               expect_algorithm=spec.algorithm, kind=TRAINING)
+        return learner_from_checkpoint(ckpt)
+    learner = build_learner(spec.algorithm, OBSERVATION_LAYOUT, spec.learner_config,
+                            seed=spec.seed * 10 + STAGES.index(stage))
+    previous = _previous_stage_policy(spec, stage)
+    if previous is not None:
+        ckpt = load_checkpoint(previous, expect_method=spec.method, expect_layout=OBSERVATION_LAYOUT,
+                               expect_algorithm=spec.algorithm)
+        learner.load_state_dict(ckpt.state)
+    return learner
+
+
+def _load_progress(spec: TrainSpec) -> Progress:
+    path = _paths(spec.out)["progress"]
+    if not path.is_file():
+        return Progress(spec.method, spec.algorithm, spec.seed, spec.stages()[0])
+    try:
+        progress = Progress(**json.loads(path.read_text()))
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(f"{path}: unreadable training progress ({exc})") from None
+    if (progress.method, progress.algorithm, progress.seed) != (spec.method, spec.algorithm, spec.seed):
+        raise SpecError(f"--out {spec.out}: holds a training of {progress.method}/{progress.algorithm} seed "
+                        f"{progress.seed}, not {spec.method}/{spec.algorithm} seed {spec.seed}; choose another --out")
+    return progress
+
+
+def run_training_episode(env, learner, hidden: dict) -> dict[str, float]:
+    """One SUMO episode of acting, storing and updating; returns the episode's statistics."""
+    import torch
+
+    from trustmarl_cli.learn.replay import AgentSteps
+
+    zero = torch.zeros(learner.config.hidden)
+    decision = env.reset()
+    total, count, updates, sums = 0.0, 0, 0, {}
+    while decision.slots.size:
+        keys = decision.slots.tolist()
+        h = torch.stack([hidden.get(k, (zero, zero))[0] for k in keys])
+        c = torch.stack([hidden.get(k, (zero, zero))[1] for k in keys])
+        lateral, accel, (h, c), extras = learner.act(decision.obs, decision.mask, (h, c))
+        hidden.clear()
+        hidden.update({k: (h[i], c[i]) for i, k in enumerate(keys)})
+        following = env.step(lateral, accel)
+        # The reward of an action is Eq 7 at the next decision; an agent gone by then reached its end.
+        reward_of = dict(zip(following.slots.tolist(), following.reward.tolist()))
+        done = np.array([k not in reward_of for k in keys])
+        reward = np.array([reward_of.get(k, 0.0) for k in keys])
+        learner.store(AgentSteps(keys=keys, obs=decision.obs, mask=decision.mask, lateral=lateral, accel=accel,
+                                 raw_accel=extras["raw_accel"], reward=reward, done=done,
+                                 neighbours=decision.neighbours))
+        total += float(reward.sum())
+        count += reward.size
+        while learner.ready():
+            for name, value in learner.update().items():
+                sums[name] = sums.get(name, 0.0) + float(value)
+            updates += 1
+        decision = following
+    learner.end_episode()
+    env.close()
+    stats = {f"mean_{k}": v / updates for k, v in sums.items()} if updates else {}
+    stats.update({"episode_reward": total / max(count, 1), "agent_steps": float(count), "updates_in_episode": updates})
+    return stats
+
+
+def _trust_stats(env) -> dict[str, float]:
+    """Observation-weighted trust towards each style in the episode (from the stepper's totals)."""
+    totals = env.episode.stepper.totals
+    out = {}
+    for k, name in enumerate(("cooperative", "normal", "aggressive", "cav")):
+        n = totals.trust_count[:, k].sum()
+        out[f"trust_{name}"] = float(totals.trust_sum[:, k].sum() / n) if n else float("nan")
+    return out
+
+
+def train(spec: TrainSpec, on_episode: Callable[[dict], None] | None = None) -> Progress:
+    """Run (or resume) the training `spec` asks for; returns where it ended."""
+    import torch
+
+    import trustmarl_cli
+    from trustmarl_cli.learn.checkpoint import save_checkpoint, save_training_state
+    from trustmarl_cli.spec.models import JobSpec
+    from trustmarl_cli.train.env import ArrayEnv
+
+    torch.set_num_threads(1)  # same seed, same steps, same checkpoint
+    spec.out.mkdir(parents=True, exist_ok=True)
+    paths = _paths(spec.out)
+    progress = _load_progress(spec)
+    scenario = _scenario(spec.setup)
+    for stage in spec.stages():
+        if stage in progress.done_stages:
+            continue
+        if progress.stage != stage:
+            progress = Progress(spec.method, spec.algorithm, spec.seed, stage, done_stages=progress.done_stages)
+        learner = _learner_for(spec, stage, progress)
+        while progress.stage_steps < spec.steps:
+            density, penetration, episode_seed = episode_cell(stage, spec.seed, progress.episode)
+            job = JobSpec(method=spec.method, penetration=penetration, density=density, seed=episode_seed,
+                          scenario=scenario, code_version=trustmarl_cli.__version__)
+            env = ArrayEnv(job, learner.config.max_neighbours)
+            started = time.perf_counter()
+            before = learner.env_steps
+            stats = run_training_episode(env, learner, {})
+            progress.episode += 1
+            progress.stage_steps += learner.env_steps - before
+            row = {"method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
+                   "episode": progress.episode, "density": density, "penetration": penetration,
+                   "env_steps": learner.env_steps, "stage_steps": progress.stage_steps, "updates": learner.updates,
+                   "wall_s": time.perf_counter() - started, **stats, **_trust_stats(env)}
+            _append_curves(paths["curves"], [row])
+            if progress.episode % spec.checkpoint_every == 0 or progress.stage_steps >= spec.steps:
+                save_checkpoint(paths["policy"], learner, method=spec.method, stage=stage)
+                save_training_state(paths["state"], learner, method=spec.method, stage=stage)
+                _write_json_atomic(paths["progress"], asdict(progress))
+            if on_episode is not None:
+                on_episode({**row, "target_steps": spec.steps})
+        save_checkpoint(spec.out / f"stage{stage}.pt", learner, method=spec.method, stage=stage)
+        save_checkpoint(paths["policy"], learner, method=spec.method, stage=stage)
+        progress.done_stages = [*progress.done_stages, stage]
+        _write_json_atomic(paths["progress"], asdict(progress))
+    return progress
