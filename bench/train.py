@@ -77,11 +77,36 @@ def bench_inference(steps: int) -> float:
     return (time.perf_counter() - start) / steps
 
 
+def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, int]:
+    """Decision steps per second of SUMO training episodes (trust-marl, stage 4 cells, 10 Hz),
+    acting with MASAC, with or without its gradient updates; returns (steps/s, steps, updates)."""
+    from trustmarl_cli.learn.config import LearnerConfig
+    from trustmarl_cli.train.curriculum import TrainSpec, run_training_episode, episode_cell, _scenario
+    from trustmarl_cli.spec.models import JobSpec
+    from trustmarl_cli.train.env import ArrayEnv
+    import trustmarl_cli
+
+    spec = TrainSpec(method="trust-marl")
+    learner = build_learner("masac", OBSERVATION_LAYOUT, LearnerConfig(warmup_steps=0 if with_updates else 10**9))
+    steps = updates = 0
+    started = time.perf_counter()
+    for episode in range(episodes):
+        density, penetration, seed = episode_cell("4", 0, episode)
+        job = JobSpec(method="trust-marl", penetration=penetration, density=density, seed=seed,
+                      scenario=_scenario(spec.setup), code_version=trustmarl_cli.__version__)
+        before = learner.env_steps
+        stats = run_training_episode(ArrayEnv(job), learner, {})
+        steps += learner.env_steps - before
+        updates += int(stats["updates_in_episode"])
+    return steps / (time.perf_counter() - started), steps, updates
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=30, help="off-policy updates timed per algorithm")
     parser.add_argument("--inference-steps", type=int, default=2000)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--env-episodes", type=int, default=1, help="SUMO training episodes per environment run")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cfg = LearnerConfig()
@@ -96,6 +121,11 @@ def main() -> None:
             print(f"{algo:7s} {seconds * 1e3:7.1f} ms/rollout ({rows} transitions)   {1 / seconds:6.2f} rollouts/s")
     us = bench_inference(args.inference_steps) * 1e6
     print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (one LSTMCell step)")
+    for with_updates in (False, True):
+        rate, steps, updates = bench_environment(args.env_episodes, with_updates)
+        label = f"with updates (UTD {LearnerConfig().updates_per_step:g}, {updates} updates)" if with_updates \
+            else "acting only"
+        print(f"environment, {label}: {rate:.0f} decision steps/s over {steps} steps (SUMO, 10 Hz, 3 km, stage 4)")
 
 
 if __name__ == "__main__":
