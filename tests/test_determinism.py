@@ -11,7 +11,7 @@ import hashlib
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from trustmarl_cli.metrics.schema import TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import REQUIRED_TABLES
 from trustmarl_cli.run import store
 from trustmarl_cli.run.executor import execute_job, run_jobs
 from trustmarl_cli.spec.models import GeometrySpec, JobSpec, ScenarioSpec
@@ -30,7 +30,7 @@ def tiny_job(seed: int = 7) -> JobSpec:
 
 def content_hash(out_dir, job: JobSpec) -> str:
     digest = hashlib.sha256()
-    for table in sorted(TABLE_SCHEMAS):
+    for table in sorted(REQUIRED_TABLES):
         data = pq.read_table(store.table_path(out_dir, table, job))
         data = data.drop_columns([c for c in NONDETERMINISTIC if c in data.column_names])
         sink = pa.BufferOutputStream()

@@ -12,7 +12,7 @@ from pathlib import Path
 import fakes
 import pytest
 
-from trustmarl_cli.metrics.schema import TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import REQUIRED_TABLES
 from trustmarl_cli.run import executor, store
 from trustmarl_cli.run.executor import run_jobs
 
@@ -86,7 +86,7 @@ def test_sigint_stops_cleanly_and_a_rerun_resumes(tmp_path):
     assert child.returncode == 130, (stdout, stderr)
     assert "interrupted" in stderr and "rerun the same command to resume" in stderr
     assert not list(out_dir.rglob("*.tmp")), "no partial file is left"
-    assert len(list(out_dir.rglob("*.parquet"))) == len(TABLE_SCHEMAS)  # the finished job's tables
+    assert len(list(out_dir.rglob("*.parquet"))) == len(REQUIRED_TABLES)  # the finished job's tables
     worker_pids = [int(path.stem) for path in state.glob("*.holding")]
     assert not [pid for pid in worker_pids if _alive(pid)], "the workers are stopped"
 

@@ -16,7 +16,7 @@ import pytest
 from fakes import fake_tables, make_job
 
 from trustmarl_cli.errors import OutputError
-from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, REQUIRED_TABLES, TABLE_SCHEMAS
 from trustmarl_cli.run import store
 
 FAKES = Path(__file__).with_name("fakes.py")
@@ -48,10 +48,10 @@ def test_written_tables_read_back_as_a_hive_dataset(tmp_path):
 def test_finished_files_are_not_overwritten(tmp_path):
     job = make_job()
     store.write_job_tables(tmp_path, job, fake_tables(job, value=1.0))
-    before = {t: store.table_path(tmp_path, t, job).read_bytes() for t in TABLE_SCHEMAS}
+    before = {t: store.table_path(tmp_path, t, job).read_bytes() for t in REQUIRED_TABLES}
     with pytest.raises(OutputError, match="not overwritten"):
         store.write_job_tables(tmp_path, job, fake_tables(job, value=2.0, n_vehicles=7))
-    assert {t: store.table_path(tmp_path, t, job).read_bytes() for t in TABLE_SCHEMAS} == before
+    assert {t: store.table_path(tmp_path, t, job).read_bytes() for t in REQUIRED_TABLES} == before
 
 
 def test_a_table_off_the_schema_writes_nothing(tmp_path):
@@ -121,7 +121,7 @@ def test_a_finished_job_is_checked_from_its_footers(tmp_path):
     for each in (job, other):
         store.write_job_tables(tmp_path, each, fake_tables(each, n_vehicles=3))
     check = store.check_job(tmp_path, job)
-    assert (check.state, check.problems, len(check.files)) == ("finished", (), len(TABLE_SCHEMAS))
+    assert (check.state, check.problems, len(check.files)) == ("finished", (), len(REQUIRED_TABLES))
     counts = json.loads(pq.read_metadata(store.table_path(tmp_path, "episodes", job)).metadata[store.ROW_COUNTS_KEY])
     assert counts == {"episodes": 1, "flows": 2, "trust": 2, "vehicles": 3}
     assert store.check_job(tmp_path, make_job(seed=9)).state == "absent"
@@ -153,7 +153,7 @@ def test_an_episode_row_that_disagrees_with_its_vehicles_is_not_written(tmp_path
 def test_quarantine_moves_files_keeping_their_layout_and_never_overwrites(tmp_path):
     job = make_job()
     store.write_job_tables(tmp_path, job, fake_tables(job))
-    paths = [store.table_path(tmp_path, table, job) for table in TABLE_SCHEMAS]
+    paths = [store.table_path(tmp_path, table, job) for table in REQUIRED_TABLES]
     contents = {path.relative_to(tmp_path): path.read_bytes() for path in paths}
     first = store.quarantine(tmp_path, job.job_id, paths, stamp="T1")
     assert first == tmp_path / "_quarantine" / job.job_id / "T1"
@@ -163,4 +163,4 @@ def test_quarantine_moves_files_keeping_their_layout_and_never_overwrites(tmp_pa
     store.write_job_tables(tmp_path, job, fake_tables(job))
     second = store.quarantine(tmp_path, job.job_id, paths, stamp="T1")  # same stamp: a new folder
     assert second == first.with_name("T1-2")
-    assert len(list(first.rglob("*.parquet"))) == len(list(second.rglob("*.parquet"))) == len(TABLE_SCHEMAS)
+    assert len(list(first.rglob("*.parquet"))) == len(list(second.rglob("*.parquet"))) == len(REQUIRED_TABLES)

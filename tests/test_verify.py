@@ -17,7 +17,7 @@ import pytest
 from typer.testing import CliRunner
 
 from trustmarl_cli.cli import app
-from trustmarl_cli.metrics.schema import TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import REQUIRED_TABLES
 from trustmarl_cli.run import store
 
 MATRIX = """\
@@ -129,7 +129,7 @@ def test_verify_names_the_damage_and_a_rerun_repairs_exactly_that_job(results, c
     assert kept.read_bytes() == damaged_bytes, "the damaged bytes are kept, at their relative path"
     if tables_damaged:
         moved = sorted(path.relative_to(moved_to).parts[0] for path in moved_to.rglob("*.parquet"))
-        assert moved == sorted(t for t in TABLE_SCHEMAS if not (case == "deleted-vehicles" and t == "vehicles"))
+        assert moved == sorted(t for t in REQUIRED_TABLES if not (case == "deleted-vehicles" and t == "vehicles"))
 
     after = _stamps(out)
     for path, stamp in before.items():

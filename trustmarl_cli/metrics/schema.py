@@ -143,9 +143,33 @@ TRUST_SCHEMA = pa.schema(
     ]
 )
 
+# Mean speed per (time bin, corridor x bin, corridor lane) over the merge zone and a margin, for the
+# report's time-space diagram; written only when the scenario asks (`scenario.timespace.enabled`).
+TIMESPACE_SCHEMA = pa.schema(
+    [
+        ("job_id", pa.string()),
+        ("begin_s", pa.float64()),  # simulation time of the bin's start [s]
+        ("end_s", pa.float64()),
+        ("x_start_m", pa.float64()),  # corridor x of the bin's start (the mainline's start is 0) [m]
+        ("x_end_m", pa.float64()),
+        ("lane", pa.int64()),  # corridor lane: 0 ramp/acceleration lane, 1 right, 2 left mainline lane
+        ("mean_speed_mps", pa.float64()),
+        ("n_samples", pa.int64()),  # vehicle-decision-step samples behind the mean (bins without any: no row)
+    ]
+)
+
 TABLE_SCHEMAS: dict[str, pa.Schema] = {
     "episodes": EPISODES_SCHEMA,
     "vehicles": VEHICLES_SCHEMA,
     "flows": FLOWS_SCHEMA,
     "trust": TRUST_SCHEMA,
+    "timespace": TIMESPACE_SCHEMA,
 }
+
+OPTIONAL_TABLES: frozenset[str] = frozenset({"timespace"})
+"""Tables a job writes only when its spec asks for them. Whether a job wrote one is recorded in its
+episodes file's footer (the row counts of every table written, run/store.py), so an optional table
+that is absent by design is told apart from one that was lost (docs/decisions/report.md)."""
+
+REQUIRED_TABLES: tuple[str, ...] = tuple(name for name in TABLE_SCHEMAS if name not in OPTIONAL_TABLES)
+"""Tables every job writes."""

@@ -46,7 +46,7 @@ def drive(stepper: EpisodeStepper, controller: Controller) -> float:
 
 
 def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
-    """Run one job in SUMO and return its episodes, vehicles, flows and trust tables.
+    """Run one job in SUMO and return its episodes, vehicles, flows and trust tables (and timespace when asked).
 
     wall_budget_s bounds the episode's wall-clock time: past it the episode
     raises SimulationError, so one runaway job cannot hold a worker forever.
@@ -75,10 +75,13 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
             loops=outputs.read_loops(workdir / "loops.xml"),
             statistics=outputs.read_statistics(workdir / "statistics.xml"),
         )
-    return build_tables(
+    tables = build_tables(
         job=job, roster=fleet.roster(), recorder=recorder, sumo_out=sumo_out,
         routes=RouteGeometry.from_lanes(lanes, scenario.geometry), simulated_s=simulated,
         wall_time_s=time.perf_counter() - started, code_version=trustmarl_cli.__version__,
         sumo_version=sumo_version(), trust_means=stepper.totals.episode_means(),
         trust_intervals=stepper.totals.interval_columns(),
     )
+    if stepper.timespace is not None:  # an optional table (metrics/schema.py OPTIONAL_TABLES)
+        tables["timespace"] = stepper.timespace.table(job.job_id)
+    return tables

@@ -27,6 +27,7 @@ from trustmarl_cli.control.base import Actions, TrafficState
 from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
+from trustmarl_cli.metrics.timespace import TimespaceRecorder
 from trustmarl_cli.metrics.trust_totals import TrustTotals
 from trustmarl_cli.metrics.zone import merge_zone_bounds
 from trustmarl_cli.observe.trust_observer import TrustObserver
@@ -170,6 +171,7 @@ class EpisodeStepper:
         self.totals = TrustTotals(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
                                   interval_s=scenario.detector_period_s)
         self.controller_every = self._controller_every(controller_interval_s)
+        self.timespace = TimespaceRecorder.for_scenario(scenario)  # None unless the spec asks for it
         self.watch = MergeWatch()
         self.step_count = 0
         self.time_s = 0.0
@@ -269,6 +271,8 @@ class EpisodeStepper:
         if self.human_step:
             self.recorder.record_lanes(slots, corridor)
             self.recorder.record_zone(slots, x, *merge_zone_bounds(geometry))
+            if self.timespace is not None:
+                self.timespace.record(self.time_s, x, speed, corridor)
             human = human_decisions(road, params)
             self.recorder.record_ttc(slots, merge_zone_ttc(road, human.own, geometry.merge_exit_length_m))
             self.recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)

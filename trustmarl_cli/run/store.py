@@ -10,9 +10,11 @@ Layout under the output directory DIR:
 Every file is published atomically (hidden temporary file in the same folder,
 fsync, rename), so a reader or a rerun never sees a half-written file. The
 `episodes` file of a job is published last; its footer records the row count
-of every table of the job. A job is finished only when all four files are
-there and their footers agree with it (`check_job`): footer reads only, about
-0.2 ms a file. Names starting with "." or "_" are skipped by pyarrow.dataset,
+of every table of the job. A job is finished only when its four required files
+(and each optional table its episodes footer records, metrics/schema.py
+OPTIONAL_TABLES) are there and their footers agree with it (`check_job`):
+footer reads only, about 0.2 ms a file. An optional table that the footer does
+not record is absent by design, not damage. Names starting with "." or "_" are skipped by pyarrow.dataset,
 so temporary files and the bookkeeping folders never leak into the tables.
 """
 
@@ -33,7 +35,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import OutputError
-from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import OPTIONAL_TABLES, PARTITION_SCHEMA, REQUIRED_TABLES, TABLE_SCHEMAS
 from trustmarl_cli.spec.models import JobSpec
 
 MARKER_TABLE = "episodes"
@@ -129,7 +131,8 @@ class JobCheck:
     """What is on disk for one job.
 
     `absent`: none of its table files exists (never run, or failed before
-    publishing). `finished`: all four exist and agree. `damaged`: anything in
+    publishing). `finished`: the four required ones, and every optional one
+    the episodes footer records, exist and agree. `damaged`: anything in
     between, e.g. a truncated or foreign file, a missing table, row counts that
     disagree, or table files without their `episodes` file (an attempt killed
     between two publishes, or a deleted marker).
@@ -148,7 +151,7 @@ def job_table_paths(out_dir: Path, job: JobSpec) -> dict[str, Path]:
 
 
 def check_job(out_dir: Path, job: JobSpec) -> JobCheck:
-    """Check the four table files of `job` where the layout puts them."""
+    """Check the table files of `job` where the layout puts them (the optional ones when recorded)."""
     paths = job_table_paths(out_dir, job)
     return check_table_files(paths[MARKER_TABLE].stem, paths)
 
@@ -161,7 +164,8 @@ def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
     column's footer statistics). The row counts must agree with the episodes
     file: one episode row, `vehicles` rows = `n_vehicles` (from the footer
     statistics of that column), and every table's rows = the counts the store
-    recorded in the episodes footer when it published the job.
+    recorded in the episodes footer when it published the job. An optional
+    table (OPTIONAL_TABLES) must exist exactly when those counts record it.
     """
     existing = {table: path for table, path in paths.items() if path.is_file()}
     files = tuple(existing.values())
@@ -171,6 +175,8 @@ def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
     footers: dict[str, pq.FileMetaData] = {}
     for table, path in paths.items():
         if table not in existing:
+            if table in OPTIONAL_TABLES:  # required only when the episodes footer records it
+                continue
             why = " (the other tables are there: an attempt stopped before publishing it, or it was removed)"
             problems.append(Problem(path, f"missing {table} file{why if table == MARKER_TABLE else ''}", job_id))
             continue
@@ -180,7 +186,7 @@ def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
         else:
             footers[table] = footer
     if MARKER_TABLE in footers:
-        problems.extend(_check_row_counts(footers, paths, job_id))
+        problems.extend(_check_row_counts(footers, paths, job_id, set(existing)))
     return JobCheck(job_id, "damaged" if problems else "finished", tuple(problems), files)
 
 
@@ -225,7 +231,7 @@ def _foreign_job_ids(footer: pq.FileMetaData, column: int, job_id: str) -> list[
 
 
 def _check_row_counts(footers: Mapping[str, pq.FileMetaData], paths: Mapping[str, Path],
-                      job_id: str) -> list[Problem]:
+                      job_id: str, existing: set[str]) -> list[Problem]:
     marker = footers[MARKER_TABLE]
     problems = []
     if marker.num_rows != 1:
@@ -237,6 +243,13 @@ def _check_row_counts(footers: Mapping[str, pq.FileMetaData], paths: Mapping[str
             counts = json.loads(recorded)
             expected.update({table: (int(counts[table]), "the count recorded in the episodes file")
                              for table in TABLE_SCHEMAS if table in counts})
+            for table in sorted(OPTIONAL_TABLES & set(paths)):
+                if table in counts and table not in existing:
+                    problems.append(Problem(paths[table], f"missing {table} file (its episodes file records "
+                                                          f"{int(counts[table])} rows)", job_id))
+                elif table not in counts and table in existing:
+                    problems.append(Problem(paths[table], f"{table} file that its episodes file does not record",
+                                            job_id))
         except (ValueError, TypeError, KeyError):
             problems.append(Problem(paths[MARKER_TABLE], "unreadable row counts in the footer", job_id))
     stats = _column_stats(marker, marker.schema.to_arrow_schema().get_field_index("n_vehicles"))
@@ -404,13 +417,17 @@ def _conform(table_name: str, table: pa.Table, job_id: str) -> pa.Table:
 def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]) -> dict[str, Path]:
     """Publish one job's tables, `episodes` last; return the path of each file.
 
+    The required tables must all be given; an optional one (OPTIONAL_TABLES) only when the job
+    recorded it, and the episodes footer's row counts then list it.
+
     Every table is checked before the first byte is written, so a bad episode
     leaves nothing behind. A finished job raises OutputError and stays untouched.
     The episodes file's footer records every table's row count (ROW_COUNTS_KEY).
     """
-    if set(tables) != set(TABLE_SCHEMAS):
+    if not set(REQUIRED_TABLES) <= set(tables) <= set(TABLE_SCHEMAS):
         raise ValueError(
-            f"a job writes exactly the tables {sorted(TABLE_SCHEMAS)}, got {sorted(tables)}"
+            f"a job writes the tables {sorted(REQUIRED_TABLES)} and optionally {sorted(OPTIONAL_TABLES)}, "
+            f"got {sorted(tables)}"
         )
     if _has_marker(out_dir, job):
         raise OutputError(

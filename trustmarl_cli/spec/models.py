@@ -180,6 +180,22 @@ class TrustSpec(_Frozen):
     evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
 
 
+class TimespaceSpec(_Frozen):
+    """Speeds for the report's time-space diagram of the merge zone (docs/decisions/report.md).
+
+    Off by default: it adds a fifth table (`timespace`), about (duration / resolution) x
+    (zone + 2 margins) / bin x 3 lanes rows at most. Samples are every vehicle's speed at each
+    decision step (`decision_interval_s`), so `resolution_s` is a whole multiple of it.
+    """
+
+    enabled: bool = Field(False, description="record the timespace table")
+    resolution_s: float = Field(1.0, gt=0.0, le=3_600.0, description="time bin [s]")
+    bin_m: float = Field(25.0, gt=0.0, le=1_000.0, description="corridor x bin [m]")
+    margin_m: float = Field(
+        200.0, ge=0.0, le=5_000.0, description="extent beyond the merge zone (metrics/zone.py) on both sides [m]"
+    )
+
+
 class ScenarioSpec(_Frozen):
     """One SUMO scenario: geometry, demand split, timing and metric thresholds."""
 
@@ -203,12 +219,16 @@ class ScenarioSpec(_Frozen):
     sim_time_budget_s: float | None = Field(
         None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
     )
+    timespace: TimespaceSpec = Field(default_factory=TimespaceSpec)
 
     @model_validator(mode="after")
     def _decision_is_whole_steps(self) -> ScenarioSpec:
         ratio = self.decision_interval_s / self.step_length_s
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError("decision_interval_s must be a whole multiple of step_length_s")
+        ratio = self.timespace.resolution_s / self.decision_interval_s
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError("timespace.resolution_s must be a whole multiple of decision_interval_s")
         return self
 
     @property
