@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from trustmarl_cli.errors import TrustmarlError
+from trustmarl_cli.errors import ResultsError, TrustmarlError
 
 if TYPE_CHECKING:
     from trustmarl_cli.run.executor import EpisodeFn, JobStatus, RunSummary
@@ -336,14 +336,20 @@ def _verify_table(result: FolderCheck) -> Table:
 
 @app.command()
 def report(
-    results_dir: Annotated[Path, typer.Argument(help="results folder written by `trustmarl run`")],
-    out: Annotated[Path | None, typer.Option("--out", help="report folder [default: RESULTS_DIR/report]")] = None,
+    paths: Annotated[list[Path], typer.Argument(
+        help="results folders written by `trustmarl run` (merged; a job in several counts once), "
+             "and optionally training-curve files (*.parquet)")],
+    out: Annotated[Path | None, typer.Option("--out", help="report folder [default: first RESULTS_DIR/report]")] = None,
 ) -> None:
-    """Build report.md, its figures and the cell table from a results folder."""
+    """Build report.md, a self-contained report.html, their figures and CSV tables from results folders."""
     from trustmarl_cli.report import build_report
 
     with _user_errors():
-        report_md = build_report(results_dir, out if out is not None else results_dir / "report")
+        dirs = [p for p in paths if not (p.suffix == ".parquet" and p.is_file())]
+        training = [p for p in paths if p.suffix == ".parquet" and p.is_file()]
+        if not dirs:
+            raise ResultsError("give at least one results folder (training files alone make no report)")
+        report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training)
     Console().print(str(report_md), highlight=False, soft_wrap=True)
 
 

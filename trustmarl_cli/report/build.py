@@ -1,71 +1,105 @@
-"""Build `report.md`, its PNG figures and `cells.csv` from a results folder.
+"""Build `report.md`, a self-contained `report.html`, their PNG figures and the CSV tables from results folders.
 
-The report is read-only towards the results: it reads `RESULTS/<table>/...`,
-counts `RESULTS/_failures/*.json`, and writes only inside `out_dir`. It is meant
-to be run while a matrix is still running or after parts of it failed, so
-every cell of the observed axes is listed, absent ones as "missing", and no
-missing cell, table or detector group stops it. Only a folder without a single
-readable episode is an error (`ResultsError`), since then there is nothing to
-report.
+The report is read-only towards the results: it reads `RESULTS/<table>/...` of
+every folder given (merged; a job found twice counts once, by job_id), counts
+`RESULTS/_failures/*.json`, and writes only inside `out_dir`. It is meant to be
+run while a matrix is still running, after parts of it failed, or on any subset
+of the experiments: each section is shown when its data is there and replaced
+by a one-line note when not. Only folders without a single readable episode are
+an error (`ResultsError`), since then there is nothing to report.
+
+The sections (paper Sections 5-6): paper vs measured, Figure 5 (the grid),
+Table 3 (reductions and absolute values), paired comparisons against
+rule-based, Table 4 (recovery), Figures 6-7 (demand and flows), Figure 4
+(training), capacity curves, a time-space diagram, trust, and every cell.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
-from trustmarl_cli.errors import OutputError, ResultsError
+from trustmarl_cli.errors import OutputError
+from trustmarl_cli.report import paper
+from trustmarl_cli.report.document import Block, Bullets, Heading, Image, Para, render_html, render_markdown, table
 from trustmarl_cli.report.figures import (
     FLOW_GROUPS,
     SHARED_ZERO_LABEL,
     TRUST_SMOOTHING,
     mean_trust,
     method_colors,
+    plot_capacity,
+    plot_demand,
     plot_flows,
     plot_metric_grid,
+    plot_timespace,
+    plot_training,
     plot_trust,
 )
-from trustmarl_cli.report.load import load_table
+from trustmarl_cli.report.load import Results, job_geometry, load_results, load_training, training_files
 from trustmarl_cli.report.stats import (
     BASELINE_METHOD,
+    CAPACITY_METRICS,
     CI_LEVEL,
     JERK_READING,
     METRICS,
+    PAIRED_METRICS,
+    RECOVERY_STATUS,
     complete_cells,
+    paired_differences,
     pooled_zero_penetration,
-    reductions_vs_baseline,
+    recovery_summary,
+    reduction_table,
     summarize_cells,
+    training_curves,
+    with_conflict_rate,
     zero_penetration_differs,
 )
 
 REPORT_MD = "report.md"
+REPORT_HTML = "report.html"
 CELLS_CSV = "cells.csv"
+TABLE3_CSV = "table3_reductions.csv"
+PAIRED_CSV = "paired_vs_rule_based.csv"
+RECOVERY_CSV = "table4_recovery.csv"
+CAPACITY_CSV = "capacity.csv"
+TRAINING_CSV = "training_curves.csv"
+PAPER_CSV = "paper_vs_measured.csv"
 GRID_PNG = "metrics_grid.png"
 FLOWS_PNG = "flows.png"
+DEMAND_PNG = "demand.png"
 TRUST_PNG = "trust.png"
+TRAINING_PNG = "training.png"
+CAPACITY_PNG = "capacity.png"
+TIMESPACE_PNG = "timespace.png"
 
 
 def build_report(
-    results_dir: Path,
+    results_dir: Path | Sequence[Path],
     out_dir: Path,
     *,
     flow_density: float | None = None,
     flow_penetration: float | None = None,
     level: float = CI_LEVEL,
+    training: Sequence[Path] = (),
 ) -> Path:
-    """Write the report of `results_dir` into `out_dir` and return the path of `report.md`.
+    """Write the report of one or more results folders into `out_dir` and return the path of `report.md`.
 
-    The flow figure shows `flow_density` (default: the highest density with
-    flow data) at `flow_penetration` (default: the highest penetration with flow
-    data at that density). Skipped files are listed in the report.
+    `training` adds training-curve Parquet files to those found under each folder's `training/`.
+    The flow figure shows `flow_density` (default: the highest density with flow data) at
+    `flow_penetration` (default: the highest penetration with flow data at that density).
+    Skipped files are listed in the report.
     """
-    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    dirs = [Path(results_dir)] if isinstance(results_dir, (str, Path)) else [Path(d) for d in results_dir]
+    out_dir = Path(out_dir)
     warnings: list[str] = []
-    episodes = load_table(results_dir, "episodes", warnings_out=warnings)
-    flows = _load_optional(results_dir, "flows", warnings)
-    trust = _load_optional(results_dir, "trust", warnings)  # None for results older than the trust table
+    results = load_results(dirs, warnings_out=warnings)
+    train = load_training([*training_files(dirs), *map(Path, training)], warnings_out=warnings)
+    episodes = with_conflict_rate(results.episodes)
+    flows, trust, timespace = (results.tables[name] for name in ("flows", "trust", "timespace"))
     methods = sorted(episodes["method"].unique())
     penetrations = sorted(episodes["penetration"].unique())
     densities = sorted(episodes["density"].unique())
@@ -75,83 +109,75 @@ def build_report(
     shared = pooled_zero_penetration(episodes, level=level) if 0.0 in penetrations and not differs else None
     flow_methods = [] if flows is None else list(flows["method"].unique())
     colors = method_colors(sorted(set(methods) | set(flow_methods)))
+    flow_cell = _choose_flow_cell(flows, flow_density, flow_penetration)
 
     _make_dir(out_dir)
     plot_metric_grid(cells, out_dir / GRID_PNG, shared_zero=shared, colors=colors, level=level)
-    flow_cell = _choose_flow_cell(flows, flow_density, flow_penetration)
-    if flow_cell is not None:
-        plot_flows(flows, out_dir / FLOWS_PNG, density=flow_cell[0], penetration=flow_cell[1], colors=colors)
-    has_trust = trust is not None and not mean_trust(trust).empty
-    if has_trust:
-        plot_trust(trust, out_dir / TRUST_PNG)
     cells.to_csv(out_dir / CELLS_CSV, index=False)
-
     duplicates = int(episodes.duplicated(["method", "penetration", "density", "seed"]).sum())
     if duplicates:
         warnings.append(
             f"{duplicates} episode(s) repeat a (method, penetration, density, seed) of another job id; "
             "they are averaged per seed, so each seed counts once"
         )
-    lines = [
-        "# Trust-MARL on-ramp merging: results report",
-        "",
-        f"Source: `{results_dir}`",
-        "",
-        *_coverage(episodes, cells, methods, penetrations, densities, _count_failures(results_dir)),
+    verdicts = paper.judge_all(episodes, flows, flow_cell, level)
+    pd.DataFrame([{"key": v.claim.key, "section": v.claim.section, "claim": v.claim.claim, "paper": v.claim.paper,
+                   "measured": v.measured, "verdict": v.verdict, "why": v.why} for v in verdicts]
+                 ).to_csv(out_dir / PAPER_CSV, index=False)
+
+    blocks: list[Block] = [
+        Heading("Trust-MARL on-ramp merging: results report", 1),
+        Para("Sources: " + ", ".join(f"`{d}`" for d in dirs)),
+        *_coverage(results, episodes, cells, methods, penetrations, densities),
         *_warnings_section(warnings),
-        "## Collision rate, travel time, jerk and delay (Figure 5 style)",
-        "",
-        f"![Metrics by penetration, one column per density]({GRID_PNG})",
-        "",
-        f"Jerk row: {JERK_READING} (the reading closest to the paper's, docs/decisions/report.md). "
-        "Delay row: travel time minus the free-flow time at the vehicle's own desired speed "
-        "(docs/metrics.md).",
-        "",
-        _zero_note(penetrations, differs),
-        "",
-        *_flow_section(flows, flow_cell, flow_density, flow_penetration),
-        *_trust_section(trust, has_trust),
-        *_reduction_section(episodes, densities, level),
-        f"## Every cell (mean ± {level * 100:g} % CI half-width over seeds)",
-        "",
-        *cells_markdown(cells),
-        "",
-        f"The same table as CSV, with full precision and per-metric seed counts: [{CELLS_CSV}]({CELLS_CSV}).",
-        "A cell with one seed has no interval (`± n/a`). `n/a` alone means no seed has a value for that metric.",
-        "",
+        *_paper_section(verdicts, level),
+        Heading("Collision rate, travel time, jerk and delay (Figure 5)"),
+        Image("Metrics by penetration, one column per density", GRID_PNG),
+        Para(f"Lines are means over seeds; bands and error bars are {level * 100:g} % confidence intervals over "
+             "seeds (Student t; the seed counts are in the table of every cell below)."),
+        Para(f"Jerk row: {JERK_READING} (the reading closest to the paper's, docs/decisions/report.md). "
+             "Delay row: travel time minus the free-flow time at the vehicle's own desired speed "
+             "(docs/metrics.md)."),
+        Para(_zero_note(penetrations, differs)),
+        *_reduction_section(episodes, densities, level, out_dir),
+        *_paired_section(episodes, level, out_dir),
+        *_recovery_section(episodes, level, out_dir),
+        *_demand_section(flows, flow_cell, out_dir),
+        *_flow_section(flows, flow_cell, flow_density, flow_penetration, out_dir, colors),
+        *_training_section(train, level, out_dir),
+        *_capacity_section(episodes, densities, level, out_dir, colors),
+        *_timespace_section(timespace, results, out_dir),
+        *_trust_section(trust, out_dir),
+        Heading(f"Every cell (mean ± {level * 100:g} % CI half-width over seeds)"),
+        cells_table(cells),
+        Para(f"The same table as CSV, with full precision and per-metric seed counts: [{CELLS_CSV}]({CELLS_CSV}). "
+             "A cell with one seed has no interval (`± n/a`). `n/a` alone means no seed has a value for that metric."),
     ]
     report = out_dir / REPORT_MD
-    report.write_text("\n".join(lines), encoding="utf-8")
+    report.write_text(render_markdown(blocks), encoding="utf-8")
+    (out_dir / REPORT_HTML).write_text(render_html(blocks, out_dir, "Trust-MARL results report"), encoding="utf-8")
     return report
 
 
-def cells_markdown(cells: pd.DataFrame) -> list[str]:
-    """Markdown table lines of `complete_cells` rows: `mean ± half-width`, or "missing"."""
+def cells_table(cells: pd.DataFrame):
+    """The table of `complete_cells` rows: `mean ± half-width`, or "missing"."""
     header = ["Method", "CAV penetration (%)", "Density (veh/h)", "Seeds", *METRICS.values()]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    rows = []
     for row in cells.itertuples(index=False):
         row = row._asdict()
         if row["missing"]:
             values = ["missing"] * len(METRICS)
         else:
             values = [_mean_pm(row[f"{m}_mean"], row[f"{m}_ci_half_width"]) for m in METRICS]
-        keys = [str(row["method"]), f"{row['penetration']:g}", f"{row['density']:g}", str(row["n_seeds"])]
-        lines.append("| " + " | ".join(keys + values) + " |")
-    return lines
+        rows.append([str(row["method"]), f"{row['penetration']:g}", f"{row['density']:g}", str(row["n_seeds"]),
+                     *values])
+    return table(header, rows)
 
 
-def _mean_pm(mean: float, half: float) -> str:
-    if math.isnan(mean):
+def _mean_pm(mean: float, half: float, digits: int = 2) -> str:
+    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
         return "n/a"
-    return f"{mean:.2f} ± n/a" if math.isnan(half) else f"{mean:.2f} ± {half:.2f}"
-
-
-def _load_optional(results_dir: Path, table: str, warnings: list[str]) -> pd.DataFrame | None:
-    """The table, or None when it holds no readable file (partial results are normal)."""
-    try:
-        return load_table(results_dir, table, warnings_out=warnings)
-    except ResultsError:
-        return None
+    return f"{mean:.{digits}f} ± n/a" if math.isnan(half) else f"{mean:.{digits}f} ± {half:.{digits}f}"
 
 
 def _make_dir(out_dir: Path) -> None:
@@ -159,11 +185,6 @@ def _make_dir(out_dir: Path) -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create report folder {out_dir}: {exc.strerror or exc}") from exc
-
-
-def _count_failures(results_dir: Path) -> int:
-    failures = results_dir / "_failures"
-    return len(list(failures.glob("*.json"))) if failures.is_dir() else 0
 
 
 def _choose_flow_cell(
@@ -182,28 +203,27 @@ def _choose_flow_cell(
     return density, penetration
 
 
-def _coverage(episodes, cells, methods, penetrations, densities, n_failures: int) -> list[str]:
+def _coverage(results: Results, episodes, cells, methods, penetrations, densities) -> list[Block]:
     n_missing = int(cells["missing"].sum())
-    lines = [
-        "## What this run covers",
-        "",
-        f"- Methods: {', '.join(methods)}",
-        f"- CAV penetrations (%): {', '.join(f'{p:g}' for p in penetrations)}",
-        f"- Densities (veh/h): {', '.join(f'{d:g}' for d in densities)}",
-        f"- Seeds: {', '.join(str(s) for s in sorted(episodes['seed'].unique()))}",
-        f"- Episodes: {len(episodes)}",
-        f"- Cells (method × penetration × density): {len(cells) - n_missing} of {len(cells)} with data"
+    items = [
+        f"Methods: {', '.join(methods)}",
+        f"CAV penetrations (%): {', '.join(f'{p:g}' for p in penetrations)}",
+        f"Densities (veh/h): {', '.join(f'{d:g}' for d in densities)}",
+        f"Seeds: {', '.join(str(s) for s in sorted(episodes['seed'].unique()))}",
+        f"Episodes: {len(episodes)}",
+        f"Cells (method × penetration × density): {len(cells) - n_missing} of {len(cells)} with data"
         + (f", {n_missing} missing" if n_missing else ""),
     ]
-    if n_failures:
-        lines.append(f"- Failed jobs: {n_failures} (records in `_failures/`)")
-    return [*lines, ""]
+    if len(results.sources) > 1:
+        items.append(f"Folders merged: {len(results.sources)}; jobs found in more than one counted once: "
+                     f"{results.n_duplicate_jobs}")
+    if results.n_failures:
+        items.append(f"Failed jobs: {results.n_failures} (records in `_failures/`)")
+    return [Heading("What this run covers"), Bullets(tuple(items))]
 
 
-def _warnings_section(warnings: list[str]) -> list[str]:
-    if not warnings:
-        return []
-    return ["## Warnings", "", *(f"- {w}" for w in warnings), ""]
+def _warnings_section(warnings: list[str]) -> list[Block]:
+    return [Heading("Warnings"), Bullets(tuple(warnings))] if warnings else []
 
 
 def _zero_note(penetrations: list[float], differs: bool) -> str:
@@ -223,76 +243,250 @@ def _zero_note(penetrations: list[float], differs: bool) -> str:
     )
 
 
-def _reduction_section(episodes: pd.DataFrame, densities: list[float], level: float) -> list[str]:
-    """Table 3 style: each method against the rule-based baseline at the highest density."""
-    title = ["## Reductions relative to the rule-based baseline (Table 3 style)", ""]
+def _paper_section(verdicts: list[paper.Verdict], level: float) -> list[Block]:
+    rows = [(f"{v.claim.claim} ({v.claim.section})", v.claim.paper, v.measured, f"**{v.verdict}**", v.why)
+            for v in verdicts]
+    return [
+        Heading("Paper vs measured"),
+        Para("Each headline number of the paper next to this run's. Cell claims are judged on their direction: "
+             f"supported when the paired difference to `{BASELINE_METHOD}` (same seed, same cell) has a "
+             f"{level * 100:g} % CI that excludes zero on the paper's side. \"not comparable\" names what is missing. "
+             f"Table: [{PAPER_CSV}]({PAPER_CSV})."),
+        table(["Claim (where)", "Paper", "Measured", "Verdict", "Why"], rows),
+    ]
+
+
+def _reduction_section(episodes: pd.DataFrame, densities: list[float], level: float, out_dir: Path) -> list[Block]:
+    """Table 3: each method against the rule-based baseline at the highest density, both readings."""
+    title = Heading("Reductions relative to the rule-based baseline (Table 3)")
     if BASELINE_METHOD not in set(episodes["method"]) or not densities:
-        return [*title, f"The `{BASELINE_METHOD}` baseline is not in these results, so there is no reduction table.",
-                ""]
+        return [title, Para(f"The `{BASELINE_METHOD}` baseline is not in these results, so there is no reduction table.")]
     density = max(densities)
-    table = reductions_vs_baseline(episodes, density=density, level=level)
-    if table.empty or not table["n_pairs"].any():
-        return [*title, f"No method shares a CAV penetration and seed with `{BASELINE_METHOD}` at "
-                        f"{density:g} veh/h.", ""]
-    labels = list(METRICS.values())
-    lines = [
-        *title,
-        f"At {density:g} veh/h (the highest density here), over every CAV penetration above 0 % and seed that "
-        f"both the method and `{BASELINE_METHOD}` ran: 100 × (baseline − method) / baseline per pair, then the "
-        f"mean ± {level * 100:g} % CI half-width over pairs. Positive values mean the method does better.",
-        "",
-        "| Method | Pairs | " + " | ".join(f"{label.split(' (')[0]} red. (%)" for label in labels) + " |",
-        "|---|---|" + "---|" * len(labels),
-    ]
-    for row in table.itertuples(index=False):
+    data = reduction_table(episodes, density=density, level=level)
+    if data.empty or not data["n_pairs"].any():
+        return [title, Para(f"No method shares a CAV penetration and seed with `{BASELINE_METHOD}` at {density:g} veh/h.")]
+    data.to_csv(out_dir / TABLE3_CSV, index=False)
+    labels = {m: label.split(" (")[0] for m, label in METRICS.items()}
+    header = ["Method", "Pairs", *(f"{labels[m]} red. (%)" for m in METRICS),
+              *(f"{labels[m]}: method / {BASELINE_METHOD}" for m in METRICS)]
+    rows = []
+    for row in data.itertuples(index=False):
         values = row._asdict()
-        cells = [_mean_pm(values[f"{m}_reduction_pct"], values[f"{m}_ci_half_width"]) for m in METRICS]
-        lines.append(f"| {row.method} | {row.n_pairs} | " + " | ".join(cells) + " |")
-    return [*lines, ""]
-
-
-def _trust_section(trust: pd.DataFrame | None, has_trust: bool) -> list[str]:
-    title = ["## Trust over time (Section 4.2)", ""]
-    if not has_trust:
-        return [*title, "No trust data in these results (no readable `trust` table, or no CAV met a neighbour).", ""]
-    lines = [
-        *title,
-        f"![Trust over time by driving style]({TRUST_PNG})",
-        "",
-        "Mean trust T_ij of CAVs towards a neighbour right after each interaction with it, by the "
-        "neighbour's true style (used for this plot only, never by a controller), pooled over penetrations, "
-        "densities and seeds. Dots are single intervals; lines are their moving average over "
-        f"{TRUST_SMOOTHING} intervals, weighted by the number of observations. The dashed line is τ = 0.4: "
-        "below it a CAV plays non-cooperatively.",
-        "",
-        "| Method | Games | Cooperative games (%) | δ observations | δ = 1 (%) |",
-        "|---|---|---|---|---|",
+        reductions = [_mean_pm(values[f"{m}_reduction_pct"], values[f"{m}_ci_half_width"]) for m in METRICS]
+        absolute = [f"{_mean_pm(values[f'{m}_abs_mean'], values[f'{m}_abs_ci_half_width'])} / "
+                    f"{_fmt(values[f'{m}_base_mean'])}" for m in METRICS]
+        rows.append([row.method, str(row.n_pairs), *reductions, *absolute])
+    return [
+        title,
+        Para(f"At {density:g} veh/h (the highest density here), paired by CAV penetration (above 0 %) and seed with "
+             f"`{BASELINE_METHOD}`: reduction = 100 × (baseline − method) / baseline per pair, then the mean ± "
+             f"{level * 100:g} % CI half-width over pairs. Positive values mean the method does better. The last "
+             "columns give the absolute values behind each reduction: the method's mean ± CI over the same pairs, "
+             "and the baseline's mean."),
+        Para("**Which reading of the paper's Table 3.** Its header calls the numbers reductions, but Section 6.1 "
+             "says Trust-MARL \"cuts collisions to 1.2 %\", an absolute rate, and ranks Trust-MARL best although "
+             "its numbers are the smallest. This report reads the table's ordering as the text does (Trust-MARL "
+             "best, then MARL + Game Theory, MARL, Game Theory), measures reductions as the header says, and shows "
+             "both numbers: the reduction and the absolute rates it comes from. Under the header's literal reading "
+             "(bigger reduction is better) the paper's own ranking would be reversed."),
+        table(header, rows),
+        Para(f"CSV: [{TABLE3_CSV}]({TABLE3_CSV})."),
     ]
-    for method, rows in trust.groupby("method"):
-        games, coop = int(rows["n_games"].sum()), int(rows["n_cooperative_games"].sum())
-        obs = int(rows["n_observations"].sum())
-        good = float((rows["cooperative_observation_share"].fillna(0.0) * rows["n_observations"]).sum())
-        coop_pct = f"{100.0 * coop / games:.1f}" if games else "n/a"
-        good_pct = f"{100.0 * good / obs:.1f}" if obs else "n/a"
-        lines.append(f"| {method} | {games} | {coop_pct} | {obs} | {good_pct} |")
-    return [*lines, ""]
 
 
-def _flow_section(flows, flow_cell, density, penetration) -> list[str]:
-    title = ["## Flow over time (Figure 7 style)", ""]
+def _fmt(value: float, digits: int = 2) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def _paired_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> list[Block]:
+    title = Heading(f"Paired comparisons against `{BASELINE_METHOD}`")
+    if BASELINE_METHOD not in set(episodes["method"]):
+        return [title, Para(f"The `{BASELINE_METHOD}` baseline is not in these results, so there is nothing to pair with.")]
+    diffs = paired_differences(episodes, level=level)
+    if diffs.empty:
+        return [title, Para(f"No method shares a cell (CAV penetration above 0 %) and seed with `{BASELINE_METHOD}`.")]
+    diffs.to_csv(out_dir / PAIRED_CSV, index=False)
+    header = ["Method", "CAV penetration (%)", "Density (veh/h)", "Pairs",
+              *(label for m, label in PAIRED_METRICS.items() if m in set(diffs["metric"]))]
+    rows = []
+    for (method, penetration, density), group in diffs.groupby(["method", "penetration", "density"], sort=True):
+        by_metric = group.set_index("metric")
+        cells = []
+        for metric in PAIRED_METRICS:
+            if metric not in set(diffs["metric"]):
+                continue
+            if metric not in by_metric.index:
+                cells.append("n/a")
+                continue
+            r = by_metric.loc[metric]
+            text = _mean_pm(r["mean_diff"], r["ci_half_width"])
+            cells.append(f"**{text}**" if r["excludes_zero"] else text)
+        rows.append([method, f"{penetration:g}", f"{density:g}", str(int(group["n_pairs"].max())), *cells])
+    return [
+        title,
+        Para(f"Method minus `{BASELINE_METHOD}`, seed by seed in the same cell (same arrivals and drivers): mean "
+             f"difference ± {level * 100:g} % CI half-width over the seed pairs. **Bold**: the CI excludes zero. "
+             "Negative is better for collisions, travel time, jerk and delay; positive for throughput. "
+             "0 % cells are left out (every method drives the same traffic there). "
+             f"CSV with the interval bounds and both means: [{PAIRED_CSV}]({PAIRED_CSV})."),
+        table(header, rows),
+    ]
+
+
+def _recovery_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> list[Block]:
+    title = Heading("Recovery after a drop in CAV penetration (Table 4)")
+    if RECOVERY_STATUS not in episodes.columns:
+        return [title, Para("No recovery columns in these episodes (they come from runs with a penetration "
+                            "schedule, experiments/recovery.yaml).")]
+    summary = recovery_summary(episodes, level)
+    if summary.empty:
+        return [title, Para("No episode here has a recovery measurement (no penetration shift in these runs).")]
+    summary.to_csv(out_dir / RECOVERY_CSV, index=False)
+    rows = []
+    for r in summary.itertuples(index=False):
+        if r.n_recovered:
+            time = _mean_pm(r.recovery_mean_s, r.recovery_ci_half_width, 0) + f" (median {r.recovery_median_s:.0f})"
+        elif r.n_beyond_horizon:
+            time = "> horizon"
+        else:
+            time = "no drop"
+        rows.append([r.method, f"{r.penetration:g}", f"{r.density:g}", str(r.n_seeds), time,
+                     f"{r.n_recovered} / {r.n_beyond_horizon} / {r.n_no_drop}", r.per_seed])
+    return [
+        title,
+        Para("Time until mainline throughput is back to at least 90 % of its pre-shift value (Section 6.2.5). The "
+             f"mean ± {level * 100:g} % CI (and the median) are over the seeds that recovered; a run that did not "
+             "recover within the horizon is \"> horizon\", one whose throughput never fell below 90 % is \"no "
+             f"drop\", never a number. CSV: [{RECOVERY_CSV}]({RECOVERY_CSV})."),
+        table(["Method", "CAV penetration (%)", "Density (veh/h)", "Seeds", "Recovery time (s)",
+               "Recovered / > horizon / no drop", "Per seed"], rows),
+    ]
+
+
+def _demand_section(flows: pd.DataFrame | None, flow_cell, out_dir: Path) -> list[Block]:
+    title = Heading("Demand profile (Figure 6)")
+    if flows is None or flow_cell is None:
+        return [title, Para("No readable flows table in these results, so no demand profile.")]
+    present = set(flows[flows["density"] == flow_cell[0]]["group"])
+    if not present & {"upstream", "ramp"}:
+        return [title, Para(f"No upstream or ramp detector data at {flow_cell[0]:g} veh/h.")]
+    plot_demand(flows, out_dir / DEMAND_PNG, density=flow_cell[0])
+    return [
+        title,
+        Image("Demand profile: mainline and ramp inflow over time", DEMAND_PNG),
+        Para(f"Measured inflow at density {flow_cell[0]:g} veh/h: the upstream mainline detectors and the ramp "
+             "detectors, every run at that density pooled (demand does not depend on the method)."),
+    ]
+
+
+def _flow_section(flows, flow_cell, density, penetration, out_dir: Path, colors) -> list[Block]:
+    title = Heading("Flow over time (Figure 7)")
     if flows is None:
-        return [*title, "No readable flows table in these results.", ""]
+        return [title, Para("No readable flows table in these results.")]
     if flow_cell is None:
         wanted = f"density {'highest' if density is None else format(density, 'g')}" + (
             "" if penetration is None else f", penetration {penetration:g} %"
         )
-        return [*title, f"No flow data for {wanted}.", ""]
-    groups = ", ".join(FLOW_GROUPS)
+        return [title, Para(f"No flow data for {wanted}.")]
+    plot_flows(flows, out_dir / FLOWS_PNG, density=flow_cell[0], penetration=flow_cell[1], colors=colors)
+    groups = ", ".join(f"{name.lower()} (`{g}`)" for g, name in FLOW_GROUPS.items())
     return [
-        *title,
-        f"![Flow over time]({FLOWS_PNG})",
-        "",
-        f"Density {flow_cell[0]:g} veh/h at {flow_cell[1]:g} % CAV penetration; flow per detector group "
-        f"({groups}), mean over seeds per interval; n in the legend is the number of seeds.",
-        "",
+        title,
+        Image("Flow over time", FLOWS_PNG),
+        Para(f"Density {flow_cell[0]:g} veh/h at {flow_cell[1]:g} % CAV penetration; three panels, {groups}, one "
+             "line per method, mean over seeds per interval; n in the legend is the number of seeds."),
+    ]
+
+
+def _training_section(train: pd.DataFrame | None, level: float, out_dir: Path) -> list[Block]:
+    title = Heading("Training reward (Figure 4)")
+    if train is None:
+        return [title, Para("No training curves (no `training/*.parquet` in the folders and none given).")]
+    curves = training_curves(train, level)
+    curves.to_csv(out_dir / TRAINING_CSV, index=False)
+    stages = train.groupby("stage")["env_steps"].min().sort_values()
+    stage_starts = {str(k): float(v) for k, v in stages.items()} if len(stages) > 1 else {}
+    plot_training(curves, out_dir / TRAINING_PNG, stage_starts=stage_starts, level=level)
+    final = curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
+    rows = [[r.algorithm, r.method, str(r.n_seeds), f"{r.env_steps:.0f}", _mean_pm(r.mean, r.ci_half_width)]
+            for r in final.itertuples(index=False)]
+    return [
+        title,
+        Image("Episodic training reward against environment steps", TRAINING_PNG),
+        Para(f"Mean over training seeds with its {level * 100:g} % CI, each seed's curve interpolated onto a common "
+             "step grid over the steps every seed reached; dotted lines mark where each curriculum stage starts. "
+             f"CSV: [{TRAINING_CSV}]({TRAINING_CSV})."),
+        table(["Algorithm", "Method", "Seeds", "Last common step", "Episodic reward there"], rows),
+    ]
+
+
+def _capacity_section(episodes: pd.DataFrame, densities: list[float], level: float, out_dir: Path,
+                      colors) -> list[Block]:
+    title = Heading("Capacity curves: throughput, delay and conflicts against demand")
+    if len(densities) < 2:
+        return [title, Para("Only one density in these results, so no curve against demand.")]
+    cav = episodes[episodes["penetration"] > 0] if (episodes["penetration"] > 0).any() else episodes
+    cells = summarize_cells(cav, metrics=tuple(CAPACITY_METRICS), level=level)
+    cells.to_csv(out_dir / CAPACITY_CSV, index=False)
+    plot_capacity(cells, CAPACITY_METRICS, out_dir / CAPACITY_PNG, colors=colors, level=level)
+    return [
+        title,
+        Image("Throughput, delay and conflict rate against demand", CAPACITY_PNG),
+        Para("Per CAV penetration (columns) and method (lines): mainline throughput (`mainline_throughput_vph`), "
+             "mean delay (`mean_delay_s`) and conflict rate (100 × `n_conflicts` / `n_merges` per episode), mean "
+             f"over seeds with its {level * 100:g} % CI. experiments/capacity.yaml runs demand up to and past the "
+             f"merge's capacity. CSV: [{CAPACITY_CSV}]({CAPACITY_CSV})."),
+    ]
+
+
+def _timespace_section(timespace: pd.DataFrame | None, results: Results, out_dir: Path) -> list[Block]:
+    title = Heading("Time-space diagram of the merge zone")
+    if timespace is None:
+        return [title, Para("No `timespace` table in these results: set `scenario.timespace.enabled: true` in a "
+                            "matrix to record it.")]
+    keys = timespace.groupby(["density", "penetration"]).size().index
+    density = max(d for d, _ in keys)
+    penetration = max(p for d, p in keys if d == density)
+    cell = timespace[(timespace["density"] == density) & (timespace["penetration"] == penetration)]
+    jobs = {}
+    for method, rows in cell.groupby("method"):
+        seed = int(rows["seed"].min())
+        jobs[str(method)] = (str(rows[rows["seed"] == seed]["job_id"].iloc[0]), seed)
+    geometry = job_geometry(results.sources, next(iter(jobs.values()))[0])
+    marks = ()
+    if geometry is not None and "merge_position_m" in geometry and "accel_lane_length_m" in geometry:
+        start = float(geometry["merge_position_m"])
+        marks = (start, start + float(geometry["accel_lane_length_m"]))
+    plot_timespace(cell, jobs, out_dir / TIMESPACE_PNG, marks_m=marks)
+    return [
+        title,
+        Image("Time-space diagram: mean speed over position and time", TIMESPACE_PNG),
+        Para(f"Density {density:g} veh/h, {penetration:g} % CAV, one seed per method (the lowest it ran): mean speed "
+             "of the mainline lanes per time bin and corridor-position bin, from every vehicle's speed at each "
+             "decision step. Dashed lines: start and end of the acceleration lane. Slow (red) bands running "
+             "upstream over time are the waves a merge sets off."),
+    ]
+
+
+def _trust_section(trust: pd.DataFrame | None, out_dir: Path) -> list[Block]:
+    title = Heading("Trust over time (Section 4.2)")
+    if trust is None or mean_trust(trust).empty:
+        return [title, Para("No trust data in these results (no readable `trust` table, or no CAV met a neighbour).")]
+    plot_trust(trust, out_dir / TRUST_PNG)
+    rows = []
+    for method, group in trust.groupby("method"):
+        games, coop = int(group["n_games"].sum()), int(group["n_cooperative_games"].sum())
+        obs = int(group["n_observations"].sum())
+        good = float((group["cooperative_observation_share"].fillna(0.0) * group["n_observations"]).sum())
+        rows.append([method, str(games), f"{100.0 * coop / games:.1f}" if games else "n/a", str(obs),
+                     f"{100.0 * good / obs:.1f}" if obs else "n/a"])
+    return [
+        title,
+        Image("Trust over time by driving style", TRUST_PNG),
+        Para("Mean trust T_ij of CAVs towards a neighbour right after each interaction with it, by the "
+             "neighbour's true style (used for this plot only, never by a controller), pooled over penetrations, "
+             "densities and seeds. Dots are single intervals; lines are their moving average over "
+             f"{TRUST_SMOOTHING} intervals, weighted by the number of observations. The dashed line is τ = 0.4: "
+             "below it a CAV plays non-cooperatively."),
+        table(["Method", "Games", "Cooperative games (%)", "δ observations", "δ = 1 (%)"], rows),
     ]

@@ -296,7 +296,196 @@ def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4, window:
     return out_path
 
 
+DEMAND_GROUPS: dict[str, str] = {"upstream": "mainline (upstream detectors)", "ramp": "ramp"}
+"""Detector groups of the demand-profile figure (paper Figure 6), with their legend labels."""
+
+
+def _time_axis(end_s: float) -> tuple[float, str]:
+    return (3600.0, "h") if end_s >= 2 * 3600.0 else (60.0, "min")
+
+
+def plot_demand(flows: pd.DataFrame, out_path: Path, *, density: float) -> Path:
+    """Figure 6 style: measured mainline (upstream) and ramp inflow over time at `density`, mean over runs.
+
+    Demand does not depend on the method or the penetration, so every run at this density is pooled;
+    the line is the mean over runs per interval, the band the 90 % CI over seeds.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from trustmarl_cli.report.stats import ci_half_width
+
+    cell = flows[(flows["density"] == density) & flows["group"].isin(list(DEMAND_GROUPS))]
+    per_seed = cell.groupby(["group", "begin_s", "end_s", "seed"], as_index=False)["flow_vph"].mean()
+    scale, unit = _time_axis(float(per_seed["end_s"].max()) if len(per_seed) else 0.0)
+    fig = Figure(figsize=(7.5, 3.8), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    for group, label in DEMAND_GROUPS.items():
+        rows = per_seed[per_seed["group"] == group]
+        if rows.empty:
+            continue
+        agg = rows.groupby(["begin_s", "end_s"])["flow_vph"].agg(["mean", ci_half_width]).reset_index()
+        middle = 0.5 * (agg["begin_s"] + agg["end_s"]) / scale
+        half = agg["ci_half_width"].fillna(0.0)
+        line = ax.plot(middle, agg["mean"], label=label)[0]
+        ax.fill_between(middle, agg["mean"] - half, agg["mean"] + half, color=line.get_color(), alpha=0.2,
+                        linewidth=0)
+    ax.set_xlabel(f"simulation time ({unit}, interval midpoint)")
+    ax.set_ylabel("flow (veh/h)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(frameon=False)
+    ax.set_title(f"Demand profile as measured, density {density:g} veh/h (all runs pooled; band: 90 % CI)")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
+def plot_training(curves: pd.DataFrame, out_path: Path, *, stage_starts: Mapping[str, float] | None = None,
+                  level: float = CI_LEVEL) -> Path:
+    """Figure 4 style: episodic reward against environment steps, one line per (algorithm, method), CI shaded.
+
+    `curves` holds `stats.training_curves` rows. `stage_starts` (curriculum stage -> first env step)
+    draws a dotted vertical line per stage.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    lines = curves.groupby(["algorithm", "method"], sort=True)
+    algorithms_with_one_method = curves.groupby("algorithm")["method"].nunique() == 1
+    for (algorithm, method), rows in lines:
+        label = algorithm if algorithms_with_one_method.get(algorithm, False) else f"{algorithm} ({method})"
+        n = int(rows["n_seeds"].max())
+        half = rows["ci_half_width"].fillna(0.0)
+        line = ax.plot(rows["env_steps"], rows["mean"], label=f"{label} (n={n})")[0]
+        ax.fill_between(rows["env_steps"], rows["mean"] - half, rows["mean"] + half, color=line.get_color(),
+                        alpha=0.2, linewidth=0)
+    for stage, start in (stage_starts or {}).items():
+        ax.axvline(start, color="grey", linestyle=":", linewidth=1.0)
+        ax.text(start, 1.0, f" {stage}", transform=ax.get_xaxis_transform(), fontsize="x-small", color="grey",
+                va="top", rotation=90)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episodic reward")
+    ax.grid(True, alpha=0.3)
+    ax.legend(frameon=False, fontsize="small", title=f"mean over training seeds, band: {level * 100:g} % CI")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
+def plot_capacity(cells: pd.DataFrame, metrics: Mapping[str, str], out_path: Path, *,
+                  colors: Mapping[str, tuple] | None = None, level: float = CI_LEVEL) -> Path:
+    """Capacity curves: each metric (rows) against demand, one column per CAV penetration, one line per method.
+
+    `cells` holds `stats.summarize_cells` rows over `metrics`; mean over seeds, CI shaded.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    methods = sorted(cells["method"].unique())
+    colors = dict(colors) if colors is not None else method_colors(methods)
+    penetrations = sorted(cells["penetration"].unique())
+    fig = Figure(figsize=(3.8 * len(penetrations) + 0.5, 0.6 + 2.6 * len(metrics)), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(metrics), len(penetrations), squeeze=False, sharex=True)
+    for col, penetration in enumerate(penetrations):
+        for row, (metric, label) in enumerate(metrics.items()):
+            ax = axes[row][col]
+            for method in methods:
+                rows = cells[(cells["penetration"] == penetration) & (cells["method"] == method)]
+                rows = rows.sort_values("density")
+                mean = rows[f"{metric}_mean"].to_numpy(dtype=float)
+                half = np.nan_to_num(rows[f"{metric}_ci_half_width"].to_numpy(dtype=float))
+                x = rows["density"].to_numpy(dtype=float)
+                ax.plot(x, mean, marker="o", color=colors.get(method, "grey"), label=method)
+                ax.fill_between(x, mean - half, mean + half, color=colors.get(method, "grey"), alpha=0.2, linewidth=0)
+            if row == 0:
+                ax.set_title(f"{penetration:g} % CAV")
+            if col == 0:
+                ax.set_ylabel(label)
+            if row == len(metrics) - 1:
+                ax.set_xlabel("demand (veh/h)")
+            ax.grid(True, alpha=0.3)
+    handles, labels = _unique_legend(axes)
+    fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 4), frameon=False,
+               title=f"mean over seeds, band: {level * 100:g} % CI (Student t)")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
+def timespace_grid(rows: pd.DataFrame, lanes: Sequence[int] = (1, 2)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time edges, x edges, speed[time, x]) of one job's timespace rows, the given lanes pooled by samples.
+
+    Bins without a sample are NaN. Pure: the time-space plot draws exactly this.
+    """
+    rows = rows[rows["lane"].isin(list(lanes))]
+    if rows.empty:
+        return np.zeros(0), np.zeros(0), np.zeros((0, 0))
+    weighted = rows.assign(w=rows["mean_speed_mps"] * rows["n_samples"])
+    agg = weighted.groupby(["begin_s", "end_s", "x_start_m", "x_end_m"], as_index=False)[["w", "n_samples"]].sum()
+    t_starts = np.sort(rows["begin_s"].unique())
+    resolution = float(np.min(rows["end_s"] - rows["begin_s"]))
+    n_t = int(round((t_starts[-1] - t_starts[0]) / resolution)) + 1
+    t_edges = t_starts[0] + resolution * np.arange(n_t + 1)
+    x_starts = np.sort(rows["x_start_m"].unique())
+    bin_m = float(np.max(rows["x_end_m"] - rows["x_start_m"]))
+    n_x = int(round((x_starts[-1] - x_starts[0]) / bin_m)) + 1
+    x_edges = x_starts[0] + bin_m * np.arange(n_x + 1)
+    speed = np.full((t_edges.size - 1, n_x), np.nan)
+    ti = np.round((agg["begin_s"].to_numpy() - t_edges[0]) / resolution).astype(int)
+    xi = np.round((agg["x_start_m"].to_numpy() - x_edges[0]) / bin_m).astype(int)
+    speed[ti, xi] = agg["w"].to_numpy() / agg["n_samples"].to_numpy()
+    return t_edges, x_edges, speed
+
+
+def plot_timespace(timespace: pd.DataFrame, jobs: Mapping[str, tuple[str, int]], out_path: Path, *,
+                   marks_m: Sequence[float] = ()) -> Path:
+    """Time-space diagram: mean speed over time (x axis) and corridor position (y axis), one panel per method.
+
+    `jobs` maps each method to (job_id, seed) of the run it shows. Mainline lanes pooled; `marks_m`
+    draws dashed lines at positions (the acceleration lane's start and end).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    methods = sorted(jobs)
+    vmax = float(np.nanmax(timespace["mean_speed_mps"])) if len(timespace) else 1.0
+    ncols = min(len(methods), 2)
+    nrows = math.ceil(len(methods) / ncols)
+    fig = Figure(figsize=(6.0 * ncols + 1.0, 3.6 * nrows + 0.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
+    mesh = None
+    for k, method in enumerate(methods):
+        ax = axes[k // ncols][k % ncols]
+        job_id, seed = jobs[method]
+        t_edges, x_edges, speed = timespace_grid(timespace[timespace["job_id"] == job_id])
+        if speed.size:
+            scale, unit = _time_axis(float(t_edges[-1]))
+            mesh = ax.pcolormesh(t_edges / scale, x_edges, speed.T, cmap="RdYlGn", vmin=0.0, vmax=vmax,
+                                 shading="flat")
+            ax.set_xlabel(f"simulation time ({unit})")
+        else:
+            ax.text(0.5, 0.5, "no mainline samples", ha="center", va="center", transform=ax.transAxes, color="grey")
+        for mark in marks_m:
+            ax.axhline(mark, color="black", linestyle="--", linewidth=0.8)
+        ax.set_title(f"{method}, seed {seed}")
+        ax.set_ylabel("corridor position (m)")
+    for k in range(len(methods), nrows * ncols):
+        axes[k // ncols][k % ncols].set_visible(False)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=axes, label="mean speed (m/s), mainline lanes")
+    out_path = Path(out_path)
+    fig.savefig(out_path, dpi=110)
+    return out_path
+
+
 __all__ = [
+    "DEMAND_GROUPS",
     "FLOW_GROUPS",
     "TRUST_GROUPS",
     "MISSING_LABEL",
@@ -304,7 +493,12 @@ __all__ = [
     "mean_flows",
     "mean_trust",
     "method_colors",
+    "plot_capacity",
+    "plot_demand",
     "plot_flows",
     "plot_metric_grid",
+    "plot_timespace",
+    "plot_training",
     "plot_trust",
+    "timespace_grid",
 ]

@@ -33,7 +33,10 @@ means there is nothing to report.
 
 from __future__ import annotations
 
+import json
 import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
@@ -181,3 +184,120 @@ def _report(problems: list[str], warnings_out: list[str] | None) -> None:
         return
     for problem in problems:
         warnings.warn(problem, stacklevel=3)
+
+
+OPTIONAL_REPORT_TABLES = ("flows", "trust", "timespace")
+"""Tables the report reads when present; a folder without them still reports its episodes."""
+
+
+@dataclass
+class Results:
+    """Every table of one or more results folders, merged: a job present twice counts once (by job_id)."""
+
+    sources: list[Path]
+    episodes: pd.DataFrame
+    tables: dict[str, pd.DataFrame | None]  # the optional tables, None when no folder has one
+    n_failures: int
+    n_duplicate_jobs: int  # episodes dropped because an earlier folder had the same job id
+    geometry: dict[str, dict] = field(default_factory=dict)  # job_id -> scenario.geometry of its _jobs/ spec
+
+
+def load_results(results_dirs: Sequence[Path], *, warnings_out: list[str]) -> Results:
+    """Read every folder's tables and merge them; the first folder wins for a job id found in several.
+
+    A missing folder raises `ResultsError`; a folder without readable episodes is a warning, unless
+    no folder has any (then `ResultsError`). Rows of the other tables are kept only for jobs whose
+    episode row was taken from the same folder, so a merged job never mixes two copies.
+    """
+    dirs = [Path(d) for d in results_dirs]
+    if not dirs:
+        raise ResultsError("no results folder given")
+    for d in dirs:
+        if not d.is_dir():
+            raise ResultsError(f"results folder {d} does not exist or is not a folder")
+    seen: set[str] = set()
+    parts: dict[str, list[pd.DataFrame]] = {name: [] for name in ("episodes", *OPTIONAL_REPORT_TABLES)}
+    n_failures = n_duplicates = 0
+    for d in dirs:
+        failures = d / "_failures"
+        n_failures += len(list(failures.glob("*.json"))) if failures.is_dir() else 0
+        try:
+            episodes = load_table(d, "episodes", warnings_out=warnings_out)
+        except ResultsError as exc:
+            if len(dirs) == 1:
+                raise
+            warnings_out.append(f"{exc}; folder skipped")
+            continue
+        fresh = ~episodes["job_id"].isin(seen) & ~episodes["job_id"].duplicated()
+        n_duplicates += int((~fresh).sum())
+        taken = set(episodes.loc[fresh, "job_id"])
+        seen |= taken
+        parts["episodes"].append(episodes[fresh])
+        for name in OPTIONAL_REPORT_TABLES:
+            try:
+                frame = load_table(d, name, warnings_out=warnings_out)
+            except ResultsError:
+                continue
+            parts[name].append(frame[frame["job_id"].isin(taken)])
+    if not parts["episodes"]:
+        raise ResultsError(f"no episodes in {', '.join(str(d) for d in dirs)}")
+    episodes = pd.concat(parts["episodes"], ignore_index=True)
+    tables = {name: pd.concat(frames, ignore_index=True) if frames else None for name, frames in parts.items()
+              if name != "episodes"}
+    tables = {name: None if frame is None or frame.empty else frame for name, frame in tables.items()}
+    return Results(dirs, episodes, tables, n_failures, n_duplicates)
+
+
+def job_geometry(results_dirs: Sequence[Path], job_id: str) -> dict | None:
+    """`scenario.geometry` of a job's `_jobs/<job_id>.json` in the first folder that has it, or None."""
+    for d in results_dirs:
+        path = Path(d) / "_jobs" / f"{job_id}.json"
+        try:
+            return dict(json.loads(path.read_text())["scenario"]["geometry"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return None
+
+
+TRAINING_DIR = "training"
+
+
+def training_files(paths: Sequence[Path]) -> list[Path]:
+    """Training-curve files: `*.parquet` under each results folder's `training/`, plus files given directly."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if path.is_file():
+            found.append(path)
+        elif (path / TRAINING_DIR).is_dir():
+            found += sorted(p for p in (path / TRAINING_DIR).rglob("*.parquet")
+                            if not any(part.startswith((".", "_")) for part in p.relative_to(path).parts))
+    return found
+
+
+def load_training(files: Sequence[Path], *, warnings_out: list[str]) -> pd.DataFrame | None:
+    """All rows of the training files with the columns of `stats.TRAINING_COLUMNS` (extra columns dropped).
+
+    A file that cannot be read or lacks a column is skipped with a warning. None when no row is left.
+    """
+    from trustmarl_cli.report.stats import TRAINING_COLUMNS
+
+    frames = []
+    for path in files:
+        try:
+            names = pq.read_schema(path).names
+        except (pa.ArrowException, OSError) as exc:
+            warnings_out.append(f"skipped training file {path}: not a readable Parquet file ({first_line(exc)})")
+            continue
+        missing = [c for c in TRAINING_COLUMNS if c not in names]
+        if missing:
+            warnings_out.append(f"skipped training file {path}: lacks column(s) {names_listed(missing)}")
+            continue
+        try:
+            frame = pq.read_table(path, columns=list(TRAINING_COLUMNS)).to_pandas()
+            frames.append(frame.astype(TRAINING_COLUMNS))
+        except (pa.ArrowException, OSError, ValueError, TypeError) as exc:
+            warnings_out.append(f"skipped training file {path}: data unreadable ({first_line(exc)})")
+    if not frames:
+        return None
+    training = pd.concat(frames, ignore_index=True)
+    return None if training.empty else training

@@ -238,3 +238,172 @@ def reductions_vs_baseline(
             row[f"{metric}_ci_half_width"] = ci_half_width(reduction, level)
         rows.append(row)
     return pd.DataFrame(rows, columns=columns)
+
+
+def reduction_table(
+    episodes: pd.DataFrame, *, density: float, baseline: str = BASELINE_METHOD,
+    metrics: Sequence[str] = tuple(METRICS), level: float = CI_LEVEL,
+) -> pd.DataFrame:
+    """Table 3 with both readings: `reductions_vs_baseline` plus each side's absolute values over the same pairs.
+
+    Adds, per metric, `<metric>_abs_mean` and `<metric>_abs_ci_half_width` (the method's own values
+    over its paired runs, CI over pairs) and `<metric>_base_mean` (the baseline's over the same pairs),
+    so a reader can see the absolute rates behind every reduction (docs/decisions/report.md).
+    """
+    table = reductions_vs_baseline(episodes, density=density, baseline=baseline, metrics=metrics, level=level)
+    at_density = episodes[(episodes["density"] == density) & (episodes["penetration"] > 0)]
+    keys = ["penetration", "seed"]
+    per_seed = at_density.groupby(["method", *keys], as_index=False)[list(metrics)].mean()
+    base = per_seed[per_seed["method"] == baseline].drop(columns="method")
+    extra = []
+    for method in table["method"]:
+        paired = per_seed[per_seed["method"] == method].merge(base, on=keys, suffixes=("", "_base"))
+        row: dict[str, object] = {"method": method}
+        for metric in metrics:
+            values = paired[metric].dropna()
+            row[f"{metric}_abs_mean"] = float(values.mean()) if len(values) else math.nan
+            row[f"{metric}_abs_ci_half_width"] = ci_half_width(values, level)
+            reference = paired[f"{metric}_base"].dropna()
+            row[f"{metric}_base_mean"] = float(reference.mean()) if len(reference) else math.nan
+        extra.append(row)
+    if not extra:
+        return table
+    return table.merge(pd.DataFrame(extra), on="method", how="left")
+
+
+PAIRED_METRICS: dict[str, str] = {**METRICS, "mainline_throughput_vph": "Mainline throughput (veh/h)"}
+"""Metrics of the paired comparisons: Figure 5's rows, delay, and throughput."""
+
+
+def paired_differences(
+    episodes: pd.DataFrame, *, baseline: str = BASELINE_METHOD,
+    metrics: Sequence[str] = tuple(PAIRED_METRICS), level: float = CI_LEVEL,
+) -> pd.DataFrame:
+    """Method minus `baseline`, seed by seed in the same cell: mean difference, CI, whether it excludes 0.
+
+    One row per (method, penetration, density, metric) with at least one shared seed, CAV
+    penetrations above 0 only (at 0 % every method drives the same traffic). Columns: n_pairs,
+    mean_diff, ci_half_width, ci_low, ci_high, excludes_zero (False when the CI is undefined),
+    method_mean, baseline_mean. Seeds with several episodes are averaged first.
+    """
+    columns = [*CELL_KEYS, "metric", "n_pairs", "mean_diff", "ci_half_width", "ci_low", "ci_high",
+               "excludes_zero", "method_mean", "baseline_mean"]
+    present = [m for m in metrics if m in episodes.columns]
+    cav = episodes[episodes["penetration"] > 0]
+    if cav.empty or not present:
+        return pd.DataFrame(columns=columns)
+    per_seed = cav.groupby([*CELL_KEYS, "seed"], as_index=False)[present].mean()
+    base = per_seed[per_seed["method"] == baseline].drop(columns="method")
+    keys = ["penetration", "density", "seed"]
+    rows = []
+    for (method, penetration, density), mine in per_seed[per_seed["method"] != baseline].groupby(CELL_KEYS):
+        paired = mine.merge(base, on=keys, suffixes=("", "_base"))
+        if paired.empty:
+            continue
+        for metric in present:
+            both = paired[[metric, f"{metric}_base"]].dropna()
+            diff = both[metric] - both[f"{metric}_base"]
+            mean = float(diff.mean()) if len(diff) else math.nan
+            half = ci_half_width(diff, level)
+            rows.append({
+                "method": method, "penetration": penetration, "density": density, "metric": metric,
+                "n_pairs": len(diff), "mean_diff": mean, "ci_half_width": half,
+                "ci_low": mean - half, "ci_high": mean + half,
+                "excludes_zero": bool(np.isfinite(half) and (mean - half > 0 or mean + half < 0)),
+                "method_mean": float(both[metric].mean()) if len(both) else math.nan,
+                "baseline_mean": float(both[f"{metric}_base"].mean()) if len(both) else math.nan,
+            })
+    return pd.DataFrame(rows, columns=columns)
+
+
+CONFLICT_RATE = "conflict_rate_pct"
+CAPACITY_METRICS: dict[str, str] = {
+    "mainline_throughput_vph": "Mainline throughput (veh/h)",
+    "mean_delay_s": "Mean delay (s)",
+    CONFLICT_RATE: "Conflict rate (% of merges)",
+}
+"""Rows of the capacity curves; the conflict rate is 100 n_conflicts / n_merges per episode."""
+
+
+def with_conflict_rate(episodes: pd.DataFrame) -> pd.DataFrame:
+    """`episodes` plus `conflict_rate_pct` = 100 n_conflicts / n_merges (NaN without merges)."""
+    merges = episodes["n_merges"].astype(float)
+    rate = 100.0 * episodes["n_conflicts"].astype(float) / merges.where(merges > 0)
+    return episodes.assign(**{CONFLICT_RATE: rate})
+
+
+RECOVERY_TIME = "recovery_time_s"
+RECOVERY_STATUS = "recovery_status"
+RECOVERED, NO_DROP, BEYOND_HORIZON = "recovered", "no drop", "> horizon"
+
+
+def recovery_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.DataFrame:
+    """Table 4: per (method, penetration, density), the recovery times over seeds and how many runs did not recover.
+
+    Reads `recovery_status` ("recovered", "no drop", "> horizon", or null) and `recovery_time_s`
+    (NaN unless recovered). Empty when the columns are absent or every status is null. `per_seed`
+    lists each seed's value, "> horizon" and "no drop" as words, never as numbers; the mean and
+    CI are over recovered seeds only, so they are given with the counts of the others.
+    """
+    columns = [*CELL_KEYS, "n_seeds", "n_recovered", "n_no_drop", "n_beyond_horizon", "recovery_mean_s",
+               "recovery_ci_half_width", "recovery_median_s", "per_seed"]
+    if RECOVERY_STATUS not in episodes.columns or RECOVERY_TIME not in episodes.columns:
+        return pd.DataFrame(columns=columns)
+    measured = episodes[episodes[RECOVERY_STATUS].notna()]
+    rows = []
+    for key, group in measured.sort_values("seed").groupby(CELL_KEYS, sort=True):
+        status = group[RECOVERY_STATUS].astype(str)
+        times = group.loc[status == RECOVERED, RECOVERY_TIME].astype(float).dropna()
+        shown = [f"{t:.0f} s" if s == RECOVERED and np.isfinite(t) else s
+                 for s, t in zip(status, group[RECOVERY_TIME].astype(float), strict=True)]
+        rows.append({
+            **dict(zip(CELL_KEYS, key, strict=True)), "n_seeds": int(group["seed"].nunique()),
+            "n_recovered": int((status == RECOVERED).sum()), "n_no_drop": int((status == NO_DROP).sum()),
+            "n_beyond_horizon": int((status == BEYOND_HORIZON).sum()),
+            "recovery_mean_s": float(times.mean()) if len(times) else math.nan,
+            "recovery_ci_half_width": ci_half_width(times, level),
+            "recovery_median_s": float(times.median()) if len(times) else math.nan,
+            "per_seed": ", ".join(f"seed {s}: {v}" for s, v in zip(group["seed"], shown, strict=True)),
+        })
+    return pd.DataFrame(rows, columns=columns)
+
+
+def effective_recovery_s(status: pd.Series, time_s: pd.Series) -> np.ndarray:
+    """Recovery time for ranking: the time when recovered, +inf beyond the horizon, NaN for "no drop" or null."""
+    status = status.astype(object)
+    out = np.where(status == RECOVERED, time_s.astype(float), np.nan)
+    return np.where(status == BEYOND_HORIZON, np.inf, out)
+
+
+TRAINING_COLUMNS = {"algorithm": str, "method": str, "seed": int, "stage": str, "env_steps": int,
+                    "episode_reward": float}
+"""Columns a training-curve file must hold (extra columns are ignored)."""
+TRAINING_GRID_POINTS = 60  # env-step points of the Figure 4 curves
+
+
+def training_curves(training: pd.DataFrame, level: float = CI_LEVEL,
+                    points: int = TRAINING_GRID_POINTS) -> pd.DataFrame:
+    """Figure 4: episodic reward per (algorithm, method) on a common env-step grid, mean and CI over seeds.
+
+    Each seed's curve is sorted by env_steps and linearly interpolated onto `points` steps from the
+    largest first step to the smallest last step of the seeds of that line, so every grid point has
+    every seed (no extrapolation). Columns: algorithm, method, env_steps, mean, ci_half_width, n_seeds.
+    """
+    columns = ["algorithm", "method", "env_steps", "mean", "ci_half_width", "n_seeds"]
+    rows = []
+    for (algorithm, method), line in training.groupby(["algorithm", "method"], sort=True):
+        curves = []
+        for _, run in line.groupby("seed"):
+            run = run.dropna(subset=["env_steps", "episode_reward"]).sort_values("env_steps")
+            if len(run):
+                curves.append((run["env_steps"].to_numpy(dtype=float), run["episode_reward"].to_numpy(dtype=float)))
+        if not curves:
+            continue
+        start, stop = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
+        grid = np.linspace(start, stop, points) if stop > start else np.array([start])
+        values = np.array([np.interp(grid, steps, reward) for steps, reward in curves])
+        for k, step in enumerate(grid):
+            rows.append({"algorithm": algorithm, "method": method, "env_steps": float(step),
+                         "mean": float(values[:, k].mean()), "ci_half_width": ci_half_width(values[:, k], level),
+                         "n_seeds": len(curves)})
+    return pd.DataFrame(rows, columns=columns)
