@@ -401,7 +401,9 @@ def plot_capacity(cells: pd.DataFrame, metrics: Mapping[str, str], out_path: Pat
                 half = np.nan_to_num(rows[f"{metric}_ci_half_width"].to_numpy(dtype=float))
                 x = rows["density"].to_numpy(dtype=float)
                 ax.plot(x, mean, marker="o", color=colors.get(method, "grey"), label=method)
-                ax.fill_between(x, mean - half, mean + half, color=colors.get(method, "grey"), alpha=0.2, linewidth=0)
+                # every capacity metric is non-negative: the band is clipped at 0 like the grid's
+                ax.fill_between(x, np.maximum(mean - half, 0.0), mean + half, color=colors.get(method, "grey"),
+                                alpha=0.2, linewidth=0)
             if row == 0:
                 ax.set_title(f"{penetration:g} % CAV")
             if col == 0:
