@@ -126,23 +126,28 @@ def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
 
     calls = []
 
-    def fake_build_report(results_dir, out_dir):
-        calls.append((results_dir, out_dir))
+    def fake_build_report(results_dirs, out_dir, training=()):
+        calls.append((results_dirs, out_dir, list(training)))
         return out_dir / "report.md"
 
     monkeypatch.setattr(trustmarl_cli.report, "build_report", fake_build_report)
     result = CliRunner().invoke(app, ["report", "results/tiny"])
     assert result.exit_code == 0, result.output
-    assert calls == [(Path("results/tiny"), Path("results/tiny/report"))]
+    assert calls == [([Path("results/tiny")], Path("results/tiny/report"), [])]
     assert "results/tiny/report/report.md" in result.output
+    (workdir / "training_a.parquet").write_bytes(b"")  # a file is a training-curve input, not a folder
+    result = CliRunner().invoke(app, ["report", "results/tiny", "results/other", "training_a.parquet"])
+    assert result.exit_code == 0, result.output
+    assert calls[-1] == ([Path("results/tiny"), Path("results/other")], Path("results/tiny/report"),
+                         [Path("training_a.parquet")])
 
 
 def test_report_errors_exit_with_their_code(workdir, monkeypatch):
     import trustmarl_cli.report
     from trustmarl_cli.errors import ResultsError
 
-    def broken(results_dir, out_dir):
-        raise ResultsError(f"{results_dir}: no episodes found")
+    def broken(results_dirs, out_dir, training=()):
+        raise ResultsError(f"{results_dirs[0]}: no episodes found")
 
     monkeypatch.setattr(trustmarl_cli.report, "build_report", broken)
     result = CliRunner().invoke(app, ["report", "nowhere"])

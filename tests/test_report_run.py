@@ -282,3 +282,20 @@ def test_recovery_shows_words_not_numbers_for_no_drop_and_beyond_horizon(tmp_pat
     no_columns = judge_recovery(_claim("recovery"), episodes.drop(columns=["recovery_status"]))
     assert no_columns.verdict == NOT_COMPARABLE
 
+
+
+def test_bottleneck_claim_compares_with_the_next_best_method_in_the_first_90_minutes():
+    from trustmarl_cli.report.paper import bottleneck_gain, judge_bottleneck
+
+    rows = [{"method": m, "penetration": 70.0, "density": 900.0, "seed": s, "group": "bottleneck",
+             "begin_s": 600.0 * i, "end_s": 600.0 * (i + 1), "flow_vph": (f if i < 9 else 0.0) + 10 * s}
+            for m, f in (("trust-marl", 1150.0), ("rule-based", 1000.0), ("human", 900.0))
+            for s in range(3) for i in range(12)]  # the last intervals (after 90 min) must not count
+    flows = pd.DataFrame(rows)
+    gain = bottleneck_gain(flows, (900.0, 70.0)).set_index("method")
+    expected = np.mean([100 * 150 / (1000 + 10 * s) for s in range(3)])
+    assert gain.loc["trust-marl", "versus"] == "rule-based"
+    assert gain.loc["trust-marl", "gain_pct"] == pytest.approx(expected)
+    assert judge_bottleneck(_claim("bottleneck_flow"), flows, (900.0, 70.0)).verdict == SUPPORTED
+    assert judge_bottleneck(_claim("bottleneck_flow"), flows[flows["method"] != "trust-marl"],
+                            (900.0, 70.0)).verdict == NOT_COMPARABLE

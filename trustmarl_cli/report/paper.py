@@ -188,8 +188,8 @@ def bottleneck_gain(flows: pd.DataFrame, cell: tuple[float, float], window_s: fl
     start = float(data["begin_s"].min())
     early = data[data["end_s"] <= start + window_s]
     per_seed = early.groupby(["method", "seed"], as_index=False)["flow_vph"].mean()
-    means = per_seed.groupby("method")["flow_vph"].agg(["mean", "nunique"])
-    rows = [{"method": m, "mean_flow_vph": float(r["mean"]), "n_seeds": int(per_seed[per_seed["method"] == m]["seed"].nunique()),
+    means = per_seed.groupby("method").agg(mean=("flow_vph", "mean"), n_seeds=("seed", "nunique"))
+    rows = [{"method": m, "mean_flow_vph": float(r["mean"]), "n_seeds": int(r["n_seeds"]),
              "gain_pct": math.nan, "gain_ci_half_width": math.nan, "versus": ""} for m, r in means.iterrows()]
     others = means.drop(index=PROPOSED, errors="ignore")
     if PROPOSED in means.index and len(others):
