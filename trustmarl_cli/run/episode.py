@@ -98,17 +98,20 @@ class OpenEpisode:
     def tables(self) -> dict[str, pa.Table]:
         """The episode's tables; call after the context has closed (SUMO's output files are read then)."""
         job, scenario = self.job, self.job.scenario
-        return build_tables(
+        tables = build_tables(
             job=job, roster=self.fleet.roster(), recorder=self.recorder, sumo_out=self.sumo_out,
             routes=RouteGeometry.from_lanes(self.lanes, scenario.geometry), simulated_s=self.stepper.time_s,
             wall_time_s=time.perf_counter() - self.started, code_version=trustmarl_cli.__version__,
             sumo_version=sumo_version(), trust_means=self.stepper.totals.episode_means(),
             trust_intervals=self.stepper.totals.interval_columns(),
         )
+        if self.stepper.timespace is not None:  # an optional table (metrics/schema.py OPTIONAL_TABLES)
+            tables["timespace"] = self.stepper.timespace.table(job.job_id)
+        return tables
 
 
 def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, pa.Table]:
-    """Run one job in SUMO and return its episodes, vehicles, flows and trust tables.
+    """Run one job in SUMO and return its episodes, vehicles, flows and trust tables (and timespace when asked).
 
     wall_budget_s bounds the episode's wall-clock time: past it the episode
     raises SimulationError, so one runaway job cannot hold a worker forever.
