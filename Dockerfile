@@ -18,6 +18,7 @@ RUN apt-get update \
 ENV PIP_NO_CACHE_DIR=1 \
     PYTHONUNBUFFERED=1 \
     TRUSTMARL_NETWORKS_DIR=/opt/trustmarl/networks \
+    TRUSTMARL_POLICIES_DIR=/opt/trustmarl/policies \
     TRUSTMARL_CACHE_DIR=/tmp/trustmarl-cache
 
 # CPU torch first, from its own index, so the project's torch pin does not pull CUDA wheels.
@@ -28,6 +29,7 @@ COPY pyproject.toml README.md ./
 COPY trustmarl_cli ./trustmarl_cli
 COPY networks ./networks
 COPY experiments ./experiments
+COPY policies ./policies
 RUN pip install ".[dask]"
 
 # Matrices are read relative to /work; results/<name> lands in the mounted /work/results.

@@ -21,6 +21,7 @@ torch is imported only when a policy is loaded (`learn.policy`), never at import
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -44,7 +45,7 @@ from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, lane_change_all
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import AgentRewards, cooperation_factor
 
-POLICY_DIR = Path("policies")  # shipped checkpoints: policies/<method>/policy.pt
+POLICIES_ENV = "TRUSTMARL_POLICIES_DIR"  # where the shipped policies are when the code is installed elsewhere
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,11 @@ LEARNED_METHODS = {
 
 
 def default_policy_path(method: str) -> Path:
-    return POLICY_DIR / method / "policy.pt"
+    """The shipped checkpoint of a learned method (trained by `trustmarl train`, policies/README.md):
+    `policies/<method>/policy.pt` beside the code, or under $TRUSTMARL_POLICIES_DIR (the Docker image)."""
+    root = os.environ.get(POLICIES_ENV)
+    base = Path(root) if root else Path(__file__).resolve().parents[2] / "policies"
+    return base / method / "policy.pt"
 
 
 class ConstantTrust:
