@@ -30,8 +30,11 @@ class TenHertz:
         else:
             self.full += 1
             accel, lateral = state.human.accel_override[cav_index], state.human.lateral[cav_index]
-        assert state.rewards is not None and state.rewards.total.shape == state.road.x.shape
-        self.rewards_seen.append(state.rewards.total[cav_index])
+        if state.human is None:  # evaluation runs reward at the human-model steps only (training: every step)
+            assert state.rewards is None
+        else:
+            assert state.rewards is not None and state.rewards.total.shape == state.road.x.shape
+            self.rewards_seen.append(state.rewards.total[cav_index])
         return Actions(accel=accel, lateral=lateral)
 
 

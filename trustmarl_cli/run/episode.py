@@ -52,7 +52,8 @@ class OpenEpisode:
     so both run the same scenario, demand, drivers, recorder and tables.
     """
 
-    def __init__(self, job: JobSpec, wall_budget_s: float | None = None, controller_interval_s: float | None = None):
+    def __init__(self, job: JobSpec, wall_budget_s: float | None = None, controller_interval_s: float | None = None,
+                 rewards_every_step: bool = False):
         self.job = job
         self.started = time.perf_counter()
         scenario = job.scenario
@@ -68,6 +69,7 @@ class OpenEpisode:
         write_inputs(job, self.plan, self.lanes, self.workdir)
         self.session = SumoSession(sumo_arguments(job, net, self.workdir, self.clock.hard_end_s + 1.0))
         self._controller_interval_s = controller_interval_s
+        self._rewards_every_step = rewards_every_step
         self.stepper: EpisodeStepper | None = None
         self.sumo_out: EpisodeOutputs | None = None
 
@@ -75,7 +77,8 @@ class OpenEpisode:
         try:
             self.session.__enter__()
             self.stepper = EpisodeStepper(self.session, self.fleet, LaneTable.build(self.lanes), self.recorder,
-                                          self.job.scenario, self.clock, self._controller_interval_s)
+                                          self.job.scenario, self.clock, self._controller_interval_s,
+                                          self._rewards_every_step)
         except BaseException:
             self._tmp.cleanup()
             raise

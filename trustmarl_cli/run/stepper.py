@@ -163,7 +163,8 @@ class EpisodeStepper:
     """A running episode, advanced decision step by decision step (see the module docstring)."""
 
     def __init__(self, session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
-                 scenario: ScenarioSpec, clock: EpisodeClock, controller_interval_s: float | None = None):
+                 scenario: ScenarioSpec, clock: EpisodeClock, controller_interval_s: float | None = None,
+                 rewards_every_step: bool = False):
         self.session, self.fleet, self.lanes, self.recorder = session, fleet, lanes, recorder
         self.scenario, self.clock = scenario, clock
         self.trust_params = TrustParams.for_scenario(scenario)
@@ -171,6 +172,9 @@ class EpisodeStepper:
         self.totals = TrustTotals(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
                                   interval_s=scenario.detector_period_s)
         self.controller_every = self._controller_every(controller_interval_s)
+        # Rewards at every controller step are for training; episode means use the human-model steps of
+        # every method alike, so evaluation runs skip the steps in between.
+        self.rewards_every_step = rewards_every_step
         self.timespace = TimespaceRecorder.for_scenario(scenario)  # None unless the spec asks for it
         self.watch = MergeWatch()
         self.step_count = 0
@@ -285,7 +289,8 @@ class EpisodeStepper:
             own = road.index.neighbors(road.lane)
             partner, leader_gap = np.where(is_cav, own.leader, -1), own.leader_gap
         # Rewards are the CAV agents' (Eqs 7-13); traffic without CAVs has no agent to reward.
-        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap) if is_cav.any() else None
+        wanted = is_cav.any() and (human is not None or self.rewards_every_step)
+        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap, human is not None) if wanted else None
         state = TrafficState(
             time_s=self.time_s, road=road, params=params, human=human, is_cav=is_cav,
             is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=view,
@@ -296,7 +301,7 @@ class EpisodeStepper:
         return state
 
     def _rewards(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, view, partner: np.ndarray,
-                 leader_gap: np.ndarray) -> AgentRewards:
+                 leader_gap: np.ndarray, counted: bool) -> AgentRewards:
         """Eqs 7-13 for every vehicle of the step (jerk over the last decision interval); totals for CAVs."""
         p = self.trust_params
         jerk_sum, jerk_count = self.recorder.jerk_totals(slots)
@@ -309,9 +314,10 @@ class EpisodeStepper:
         has = np.flatnonzero(partner >= 0)
         partner_trust[has] = view.between(has, partner[has])
         rewards = agent_rewards(leader_gap, jerk, road.speed, pair_i, pair_j, pair_trust, partner_trust, p)
-        cav = is_cav
-        self.totals.add_rewards(self.time_s, rewards.cooperation_factor[cav], rewards.self_reward[cav],
-                                rewards.cooperative[cav], rewards.total[cav])
+        if counted:  # the episode means: human-model steps, the same for every method
+            cav = is_cav
+            self.totals.add_rewards(self.time_s, rewards.cooperation_factor[cav], rewards.self_reward[cav],
+                                    rewards.cooperative[cav], rewards.total[cav])
         return rewards
 
     # ------------------------------------------------------------------ apply

@@ -69,7 +69,8 @@ class ArrayEnv:
         self.close()
         self._stack = ExitStack()
         self.episode = self._stack.enter_context(
-            OpenEpisode(self.job, controller_interval_s=self.job.scenario.policy_decision_interval_s))
+            OpenEpisode(self.job, controller_interval_s=self.job.scenario.policy_decision_interval_s,
+                        rewards_every_step=True))
         return self._next_decision()
 
     def close(self) -> None:
