@@ -362,12 +362,16 @@ def train(
     seed: Annotated[int, typer.Option("--seed", min=0, help="training seed (networks, exploration, episodes)")] = 0,
     steps: Annotated[int, typer.Option("--steps", min=1, help="decision steps per stage")] = 20_000,
     out: Annotated[Path | None, typer.Option("--out", help="output folder [default: policies/<method>]")] = None,
+    episode_s: Annotated[float, typer.Option("--episode-s", min=10.0, help="simulated seconds of each training "
+                                             "episode after its warm-up")] = 240.0,
+    warmup_s: Annotated[float, typer.Option("--warmup-s", min=0.0, help="simulated warm-up of each training "
+                                            "episode (agents act from the start)")] = 60.0,
 ) -> None:
     """Train a learned method's policy with the curriculum of Section 5.2; rerun the same command to resume."""
     from trustmarl_cli.control.learned import LEARNED_METHODS
     from trustmarl_cli.errors import SpecError
     from trustmarl_cli.learn.algos import ALGORITHMS
-    from trustmarl_cli.train.curriculum import STAGES, TrainSpec
+    from trustmarl_cli.train.curriculum import STAGES, TrainingSetup, TrainSpec
     from trustmarl_cli.train.curriculum import train as run_training
 
     console = Console()
@@ -379,7 +383,8 @@ def train(
         if stage != "curriculum" and stage not in STAGES:
             raise SpecError(f"--stage: {stage!r} is neither 'curriculum' nor one of {', '.join(STAGES)}")
         spec = TrainSpec(method=method, algorithm=algo, stage=stage, seed=seed, steps=steps,
-                         out=out if out is not None else Path("policies") / method)
+                         out=out if out is not None else Path("policies") / method,
+                         setup=TrainingSetup(warmup_s=warmup_s, duration_s=episode_s))
         n_stages = len(spec.stages())
         with Progress(
             TextColumn("{task.fields[stage]}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
