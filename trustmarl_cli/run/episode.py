@@ -31,7 +31,8 @@ def plan_job_demand(job: JobSpec, end_s: float) -> DemandPlan:
     scenario = job.scenario
     rng = np.random.default_rng(np.random.SeedSequence([job.seed, DEMAND_STREAM]))
     return plan_demand(rng, density_vph=job.density, penetration_pct=job.penetration,
-                       ramp_share=scenario.ramp_share, end_s=end_s, population=scenario.drivers)
+                       ramp_share=scenario.ramp_share, end_s=end_s, population=scenario.drivers,
+                       profile=scenario.demand_profile, penetration_schedule=scenario.penetration_schedule)
 
 
 def drive(stepper: EpisodeStepper, controller: Controller) -> float:

@@ -10,7 +10,9 @@ import hashlib
 import json
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_serializer, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 Percent = Annotated[float, Field(ge=0.0, le=100.0)]
 VehiclesPerHour = Annotated[float, Field(gt=0.0, le=10_000.0)]
@@ -180,6 +182,98 @@ class TrustSpec(_Frozen):
     evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
 
 
+def _pair_to_fields(data, names: tuple[str, str]):
+    """Accept a point written as a two-element list `[time_s, value]` as well as a mapping."""
+    if isinstance(data, (list, tuple)) and len(data) == 2:
+        return dict(zip(names, data))
+    return data
+
+
+def _check_times_increasing(points: tuple, *, first_at_zero: bool) -> None:
+    """Raise a ValidationError located at `[k].time_s` of the first point out of order."""
+    problems = []
+    if first_at_zero and points and points[0].time_s != 0.0:
+        problems.append(InitErrorDetails(
+            type=PydanticCustomError("profile_start", "the first point must be at time_s 0"),
+            loc=(0, "time_s"), input=points[0].time_s))
+    for k in range(1, len(points)):
+        if points[k].time_s <= points[k - 1].time_s:
+            problems.append(InitErrorDetails(
+                type=PydanticCustomError(
+                    "not_increasing", f"must be greater than the previous time_s ({points[k - 1].time_s:g})"),
+                loc=(k, "time_s"), input=points[k].time_s))
+            break
+    if problems:
+        raise ValidationError.from_exception_data("points", problems)
+
+
+class RatePoint(_Frozen):
+    """One point of a demand profile: the arrival rate of one origin at one time (Figure 6)."""
+
+    time_s: float = Field(ge=0.0, le=172_800, description="simulation time, from the start of the warm-up [s]")
+    veh_per_h: float = Field(ge=0.0, le=10_000.0, description="arrival rate at this time [veh/h]")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_pair(cls, data):
+        return _pair_to_fields(data, ("time_s", "veh_per_h"))
+
+
+class DemandProfileSpec(_Frozen):
+    """Time-varying demand per origin (Section 6.3, Figure 6); docs/decisions/scenario.md.
+
+    The profile gives the shape of the demand; the job's density is its peak
+    total: every rate is scaled by density / `peak_total_vph` (1 when the matrix
+    lists the profile's own peak). Before the first point there is nothing (it
+    is at 0 s); after the last point its rate holds.
+    """
+
+    mainline: tuple[RatePoint, ...] = Field(min_length=1, description="(time_s, veh_per_h) points of the mainline")
+    ramp: tuple[RatePoint, ...] = Field(min_length=1, description="(time_s, veh_per_h) points of the ramp")
+    interpolation: Literal["linear", "step"] = Field(
+        "linear", description="linear between points (Figure 6), or each rate held until the next point"
+    )
+
+    @field_validator("mainline", "ramp")
+    @classmethod
+    def _times_start_at_zero_and_increase(cls, points: tuple[RatePoint, ...]) -> tuple[RatePoint, ...]:
+        _check_times_increasing(points, first_at_zero=True)
+        return points
+
+    @model_validator(mode="after")
+    def _some_demand(self) -> DemandProfileSpec:
+        if self.peak_total_vph <= 0.0:
+            raise ValueError("every rate is 0: the profile has no demand")
+        return self
+
+    @property
+    def peak_total_vph(self) -> float:
+        """Largest mainline + ramp rate [veh/h]; it lies on a point of either origin (linear or step)."""
+        times = sorted({p.time_s for p in (*self.mainline, *self.ramp)})
+        return max(self.rate_vph("mainline", t) + self.rate_vph("ramp", t) for t in times)
+
+    def rate_vph(self, origin: Literal["mainline", "ramp"], time_s: float) -> float:
+        """The unscaled rate of one origin at `time_s` [veh/h]."""
+        points = getattr(self, origin)
+        times = [p.time_s for p in points]
+        rates = [p.veh_per_h for p in points]
+        if self.interpolation == "linear":
+            return float(np.interp(time_s, times, rates))
+        return rates[int(np.searchsorted(times, time_s, side="right")) - 1]
+
+
+class PenetrationStep(_Frozen):
+    """From `time_s` on, vehicles depart as CAVs with this share (Table 4: 70 % -> 30 %)."""
+
+    time_s: float = Field(gt=0.0, le=172_800, description="planned departure time from which the share applies [s]")
+    penetration_pct: Percent = Field(description="CAV share of the vehicles departing from time_s on [%]")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_pair(cls, data):
+        return _pair_to_fields(data, ("time_s", "penetration_pct"))
+
+
 class ScenarioSpec(_Frozen):
     """One SUMO scenario: geometry, demand split, timing and metric thresholds."""
 
@@ -203,6 +297,30 @@ class ScenarioSpec(_Frozen):
     sim_time_budget_s: float | None = Field(
         None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
     )
+    demand_profile: DemandProfileSpec | None = Field(
+        None, description="time-varying demand per origin; None: constant demand at the job's density"
+    )
+    penetration_schedule: tuple[PenetrationStep, ...] = Field(
+        (), description="steps of the CAV share after the job's penetration; empty: the job's penetration throughout"
+    )
+
+    @field_validator("penetration_schedule")
+    @classmethod
+    def _steps_increase(cls, steps: tuple[PenetrationStep, ...]) -> tuple[PenetrationStep, ...]:
+        _check_times_increasing(steps, first_at_zero=False)
+        return steps
+
+    @model_serializer(mode="wrap")
+    def _omit_unused_features(self, handler):
+        """Leave the optional scenario features out of the dump while unused, so a spec without them keeps
+        the job id and scenario hash it had before they existed (docs/decisions/scenario.md)."""
+        data = handler(self)
+        if isinstance(data, dict):
+            if self.demand_profile is None:
+                data.pop("demand_profile", None)
+            if not self.penetration_schedule:
+                data.pop("penetration_schedule", None)
+        return data
 
     @model_validator(mode="after")
     def _decision_is_whole_steps(self) -> ScenarioSpec:
