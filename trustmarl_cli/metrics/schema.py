@@ -66,6 +66,13 @@ EPISODES_SCHEMA = pa.schema(
         ("mean_reward_self", pa.float64()),
         ("mean_reward_coop", pa.float64()),
         ("mean_reward_total", pa.float64()),
+        # Recovery after the first step of the penetration schedule (metrics/recovery.py); NaN and "" without one
+        ("recovery_shift_s", pa.float64()),
+        ("recovery_reference_vph", pa.float64()),
+        ("recovery_min_vph", pa.float64()),
+        ("recovery_horizon_s", pa.float64()),
+        ("recovery_time_s", pa.float64()),
+        ("recovery_status", pa.string()),  # "recovered" | "no drop" | "> horizon" | "no data" | ""
     ]
 )
 

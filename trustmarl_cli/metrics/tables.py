@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 
 from trustmarl_cli.metrics.recorder import VehicleRecorder
+from trustmarl_cli.metrics.recovery import recovery_time
 from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, TRUST_SCHEMA, VEHICLES_SCHEMA
 from trustmarl_cli.metrics.zone import RouteGeometry, free_flow_time_s
 from trustmarl_cli.sim.outputs import Collision, LoopInterval, Trips
@@ -198,6 +199,27 @@ def episode_row(job: JobSpec, vehicles: dict, flows: dict, sumo_out: EpisodeOutp
     }
 
 
+def recovery_columns(job: JobSpec, flows: dict) -> dict:
+    """Recovery of mainline throughput after the schedule's first step (metrics/recovery.py).
+
+    NaN and an empty status for a job without a penetration schedule.
+    """
+    schedule = job.scenario.penetration_schedule
+    if not schedule:
+        return {"recovery_shift_s": float("nan"), "recovery_reference_vph": float("nan"),
+                "recovery_min_vph": float("nan"), "recovery_horizon_s": float("nan"),
+                "recovery_time_s": float("nan"), "recovery_status": ""}
+    shift_s = schedule[0].time_s
+    rows = [k for k, group in enumerate(flows["group"]) if group == THROUGHPUT_GROUP]
+    until = schedule[1].time_s if len(schedule) > 1 else float("inf")  # the next step starts another shift
+    rows = [k for k in rows if flows["end_s"][k] <= until + 1e-9]
+    result = recovery_time(np.array([flows["begin_s"][k] for k in rows]), np.array([flows["end_s"][k] for k in rows]),
+                           np.array([flows["flow_vph"][k] for k in rows]), shift_s)
+    return {"recovery_shift_s": shift_s, "recovery_reference_vph": result.reference_vph,
+            "recovery_min_vph": result.min_window_vph, "recovery_horizon_s": result.horizon_s,
+            "recovery_time_s": result.time_s, "recovery_status": result.status}
+
+
 TRUST_MEANS = ("mean_lambda", "mean_reward_self", "mean_reward_coop", "mean_reward_total")
 
 
@@ -211,6 +233,7 @@ def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
     episode = episode_row(job, vehicles, flows, sumo_out, simulated_s, wall_time_s, code_version, sumo_version)
     episode.update({name: float("nan") for name in TRUST_MEANS})
     episode.update(trust_means or {})
+    episode.update(recovery_columns(job, flows))
     n_vehicles = len(vehicles["vehicle_id"])
     n_flows = len(flows["group"])
     trust = trust_intervals or {name: [] for name in TRUST_SCHEMA.names if name != "job_id"}
