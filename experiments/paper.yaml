@@ -1,7 +1,11 @@
-# The paper's full matrix for the methods implemented so far (Section 5.1):
-# 0/30/70/100 % CAVs x 300/600/900 veh/h x 10 seeds, 1 h warm-up, 5 h collection.
+# Figure 5 (Section 5.1): collision rate, travel time and jerk over
+# 0/30/70/100 % CAVs x 300/600/900 veh/h (80 % mainline, 20 % ramp) x 10 seeds,
+# 1 h warm-up + 5 h collection.
+# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl] (4 x 4 x 3 x 10 = 480 jobs).
+# noncoop-marl and trust-marl are learned methods, not registered yet: add them to `methods` once
+# `trustmarl methods` lists them. Reduced variant: paper-ci.yaml.
 name: paper
-methods: [human, rule-based, game-theory, trust-sensitive-hv]
+methods: [rule-based, trust-sensitive-hv]
 penetrations: [0, 30, 70, 100]
 densities: [300, 600, 900]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -53,9 +53,17 @@ def simulated_s(job: JobSpec) -> float:
     return scenario.warmup_s + scenario.duration_s + min(scenario.max_drain_s, trip_s)
 
 
+def mean_demand_vph(job: JobSpec) -> float:
+    """The job's demand averaged over its simulated time [veh/h]: its density, or its profile's scaled mean."""
+    profile = job.scenario.demand_profile
+    if profile is None:
+        return job.density
+    return job.density * profile.mean_total_vph(simulated_s(job)) / profile.peak_total_vph
+
+
 def estimate_cpu_s(job: JobSpec) -> float:
     """Estimated CPU seconds of one job on the development machine (module docstring)."""
-    vehicle_km = job.density * simulated_s(job) / 3_600.0 * job.scenario.geometry.mainline_length_m / 1_000.0
+    vehicle_km = mean_demand_vph(job) * simulated_s(job) / 3_600.0 * job.scenario.geometry.mainline_length_m / 1_000.0
     return JOB_OVERHEAD_S + CPU_S_PER_VEHICLE_KM * vehicle_km * method_factor(job.method, job.penetration)
 
 

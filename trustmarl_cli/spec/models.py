@@ -252,14 +252,21 @@ class DemandProfileSpec(_Frozen):
         times = sorted({p.time_s for p in (*self.mainline, *self.ramp)})
         return max(self.rate_vph("mainline", t) + self.rate_vph("ramp", t) for t in times)
 
-    def rate_vph(self, origin: Literal["mainline", "ramp"], time_s: float) -> float:
-        """The unscaled rate of one origin at `time_s` [veh/h]."""
+    def rate_vph(self, origin: Literal["mainline", "ramp"], time_s):
+        """The unscaled rate of one origin at `time_s` (a number or an array) [veh/h]."""
         points = getattr(self, origin)
-        times = [p.time_s for p in points]
-        rates = [p.veh_per_h for p in points]
+        times = np.array([p.time_s for p in points])
+        rates = np.array([p.veh_per_h for p in points])
         if self.interpolation == "linear":
-            return float(np.interp(time_s, times, rates))
-        return rates[int(np.searchsorted(times, time_s, side="right")) - 1]
+            values = np.interp(time_s, times, rates)
+        else:
+            values = rates[np.searchsorted(times, time_s, side="right") - 1]
+        return float(values) if np.ndim(values) == 0 else values
+
+    def mean_total_vph(self, until_s: float) -> float:
+        """Unscaled mainline + ramp rate averaged over [0, until_s] (for cost estimates; 1 s resolution) [veh/h]."""
+        at = np.linspace(0.0, until_s, max(2, int(until_s) + 1))
+        return float(np.mean(self.rate_vph("mainline", at) + self.rate_vph("ramp", at)))
 
 
 class PenetrationStep(_Frozen):
