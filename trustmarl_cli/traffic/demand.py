@@ -62,7 +62,7 @@ def cumulative_vehicles(times_s: np.ndarray, rates_vph: np.ndarray, at_s: np.nda
     from each point to the next (`"step"`); after the last point it holds.
     """
     times_s, rates_vph, at_s = np.asarray(times_s, float), np.asarray(rates_vph, float), np.asarray(at_s, float)
-    mass, _ = _segments(times_s, rates_vph, interpolation)
+    mass = _segment_mass(times_s, rates_vph, interpolation)
     k = np.clip(np.searchsorted(times_s, at_s, side="right") - 1, 0, times_s.size - 1)
     tau = at_s - times_s[k]
     rate0 = rates_vph[k] / 3600.0
@@ -78,12 +78,10 @@ def _slopes(times_s: np.ndarray, rates_vph: np.ndarray, interpolation: str) -> n
     return slopes
 
 
-def _segments(times_s: np.ndarray, rates_vph: np.ndarray, interpolation: str) -> tuple[np.ndarray, np.ndarray]:
-    """Expected arrivals [veh] and length [s] of each bounded segment between consecutive points."""
+def _segment_mass(times_s: np.ndarray, rates_vph: np.ndarray, interpolation: str) -> np.ndarray:
+    """Expected arrivals [veh] of each bounded segment between consecutive points."""
     length = np.diff(times_s)
-    rate0 = rates_vph[:-1] / 3600.0
-    mass = rate0 * length + 0.5 * _slopes(times_s, rates_vph, interpolation)[:-1] * length**2
-    return mass, length
+    return rates_vph[:-1] / 3600.0 * length + 0.5 * _slopes(times_s, rates_vph, interpolation)[:-1] * length**2
 
 
 def profile_arrivals(rng: np.random.Generator, times_s: np.ndarray, rates_vph: np.ndarray, end_s: float,
@@ -103,7 +101,7 @@ def profile_arrivals(rng: np.random.Generator, times_s: np.ndarray, rates_vph: n
     while unit[-1] < total:  # rarely needed: extend until the horizon is covered
         unit = np.concatenate([unit, unit[-1] + np.cumsum(rng.exponential(1.0, expected))])
     unit = unit[unit < total]
-    start = np.concatenate([[0.0], np.cumsum(_segments(times_s, rates_vph, interpolation)[0])])
+    start = np.concatenate([[0.0], np.cumsum(_segment_mass(times_s, rates_vph, interpolation))])
     k = np.clip(np.searchsorted(start, unit, side="right") - 1, 0, times_s.size - 1)
     rest = unit - start[k]  # arrivals still to cover inside segment k [veh]
     rate0 = rates_vph[k] / 3600.0
