@@ -1,8 +1,7 @@
 # ablation.yaml reduced for CI (tests/test_experiments.py): the same methods and axes, fewer cells,
 # one seed, a 1.5 km network and a few minutes of traffic.
-# The paper's methods: [rule-based, game-theory, marl, marl-gt, trust-marl]; add the learned ones when registered.
 name: ablation-ci
-methods: [rule-based, game-theory]
+methods: [rule-based, game-theory, marl, marl-gt, trust-marl]
 penetrations: [30, 100]
 densities: [900]
 seeds: [0]

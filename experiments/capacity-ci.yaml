@@ -1,7 +1,7 @@
 # capacity.yaml reduced for CI (tests/test_experiments.py): every method, the lowest and highest demand,
 # one penetration, one seed, a 1.5 km network and a few minutes of traffic.
 name: capacity-ci
-methods: [human, rule-based, game-theory, trust-sensitive-hv]
+methods: [human, rule-based, game-theory, trust-sensitive-hv, noncoop-marl, marl, marl-gt, trust-marl]
 penetrations: [70]
 densities: [900, 4000]
 seeds: [0]

@@ -5,10 +5,9 @@
 # with `human` the merge carries about 2,750 veh/h at 2,800 veh/h demand and breaks down at 3,000
 # (bottleneck 2,570 veh/h, 216 s ramp delay); with `rule-based` at 70 % CAVs it carries only about
 # 1,900 veh/h and the ramp starves from 2,400 veh/h on (docs/decisions/scenario.md).
-# Every registered method runs; add the learned ones (noncoop-marl, marl, marl-gt, trust-marl) when
 # registered. Reduced variant: capacity-ci.yaml.
 name: capacity
-methods: [human, rule-based, game-theory, trust-sensitive-hv]
+methods: [human, rule-based, game-theory, trust-sensitive-hv, noncoop-marl, marl, marl-gt, trust-marl]
 penetrations: [30, 70, 100]
 densities: [900, 1500, 2000, 2400, 2800, 3200, 3600, 4000]
 seeds: [0, 1, 2, 3, 4]

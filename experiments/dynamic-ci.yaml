@@ -1,8 +1,7 @@
 # dynamic.yaml reduced for CI (tests/test_experiments.py): the same methods and profile shape, compressed
 # from 6 h to 10 min, on a 1.5 km network.
-# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]; add the learned ones when registered.
 name: dynamic-ci
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [70]
 densities: [1250]
 seeds: [0]

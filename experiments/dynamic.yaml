@@ -7,10 +7,9 @@
 # the profile is scaled by density / peak, so 1250 runs it as written (docs/decisions/scenario.md).
 # No warm-up: the profile starts low on an empty road and the figures span the whole 6 h.
 # The penetration is not given for Section 6.3; 70 % is the paper's mixed setting elsewhere.
-# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]; add the learned ones when
 # registered. Reduced variant: dynamic-ci.yaml.
 name: dynamic
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [70]
 densities: [1250]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -1,8 +1,7 @@
 # paper.yaml reduced for CI (tests/test_experiments.py): the same methods and axes, fewer cells,
 # one seed, a 1.5 km network and a few minutes of traffic. Seconds, not hours; the numbers mean nothing.
-# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]; add the learned ones when registered.
 name: paper-ci
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [0, 70]
 densities: [300, 900]
 seeds: [0]

@@ -2,10 +2,8 @@
 # 0/30/70/100 % CAVs x 300/600/900 veh/h (80 % mainline, 20 % ramp) x 10 seeds,
 # 1 h warm-up + 5 h collection.
 # The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl] (4 x 4 x 3 x 10 = 480 jobs).
-# noncoop-marl and trust-marl are learned methods, not registered yet: add them to `methods` once
-# `trustmarl methods` lists them. Reduced variant: paper-ci.yaml.
 name: paper
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [0, 30, 70, 100]
 densities: [300, 600, 900]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -1,8 +1,7 @@
 # recovery.yaml reduced for CI (tests/test_experiments.py): the same methods, demands and 70 % -> 30 % shift
 # on a 1.5 km network: 5 min before the shift and 6 min after it (two 5-minute windows), one seed.
-# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]; add the learned ones when registered.
 name: recovery-ci
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [70]
 densities: [900, 2400]
 seeds: [0]

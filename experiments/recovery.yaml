@@ -6,10 +6,9 @@
 # 2,400 veh/h, at the capacity of the merge under the two non-learning methods with 70 % CAVs; and
 # 3,000 veh/h, just past its capacity with human drivers (about 2,750 veh/h), where a method whose CAVs
 # carry more than humans would lose throughput when the CAV share drops.
-# The paper's methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]; add the learned ones when
 # registered. Reduced variant: recovery-ci.yaml.
 name: recovery
-methods: [rule-based, trust-sensitive-hv]
+methods: [rule-based, noncoop-marl, trust-sensitive-hv, trust-marl]
 penetrations: [70]
 densities: [900, 2400, 3000]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
