@@ -29,6 +29,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
+from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_lateral_codes
 from trustmarl_cli.run.episode import OpenEpisode
 from trustmarl_cli.spec import JobSpec
@@ -132,7 +133,7 @@ class MergingParallelEnv(ParallelEnv):
 
     def __init__(self, job: JobSpec):
         self._env = ArrayEnv(job)
-        a_max = 1.5
+        a_max = LearnerConfig().a_max_mps2  # the learners' action bound (docs/decisions/learning.md)
         self._observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBSERVATION_LAYOUT.dim,), np.float32)
         self._action_space = gymnasium.spaces.Tuple((
             gymnasium.spaces.Discrete(3), gymnasium.spaces.Box(-a_max, a_max, (1,), np.float32)))
