@@ -105,7 +105,7 @@ def test_every_section_with_data_is_there(runs):
         assert heading in text, heading
     for figure in FIGURES:
         assert f"]({figure})" in text and (runs / "report" / figure).stat().st_size > 1000, figure
-    assert "No recovery columns in these episodes" in text  # the one section without data: a note
+    assert "No episode here has a recovery measurement" in text  # the one section without data: a note
     assert "bands and error bars are 90 % confidence intervals over seeds" in text
     assert "Episodes: 16" in text and "Folders merged: 2" in text
     assert "| Trust-MARL has fewer collisions than rule-based" in text

@@ -131,7 +131,7 @@ def judge_recovery(claim: PaperClaim, episodes: pd.DataFrame) -> Verdict:
     """Median recovery over seeds ("> horizon" counts as infinite); "no drop" runs have nothing to recover."""
     if RECOVERY_STATUS not in episodes.columns or RECOVERY_TIME not in episodes.columns:
         return Verdict(claim, "n/a", NOT_COMPARABLE, "no recovery columns in the episodes (no penetration-shift run)")
-    measured = episodes[episodes[RECOVERY_STATUS].notna()]
+    measured = episodes[episodes[RECOVERY_STATUS].notna() & (episodes[RECOVERY_STATUS].astype(str) != "")]
     missing = _missing_methods(set(measured["method"]), (PROPOSED, BASELINE_METHOD))
     if missing:
         return Verdict(claim, "n/a", NOT_COMPARABLE,

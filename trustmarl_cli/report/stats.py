@@ -340,7 +340,8 @@ RECOVERED, NO_DROP, BEYOND_HORIZON = "recovered", "no drop", "> horizon"
 def recovery_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.DataFrame:
     """Table 4: per (method, penetration, density), the recovery times over seeds and how many runs did not recover.
 
-    Reads `recovery_status` ("recovered", "no drop", "> horizon", or null) and `recovery_time_s`
+    Reads `recovery_status` ("recovered", "no drop", "> horizon", "no data"; null or "" without a
+    penetration schedule) and `recovery_time_s`
     (NaN unless recovered). Empty when the columns are absent or every status is null. `per_seed`
     lists each seed's value, "> horizon" and "no drop" as words, never as numbers; the mean and
     CI are over recovered seeds only, so they are given with the counts of the others.
@@ -349,7 +350,8 @@ def recovery_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.Data
                "recovery_ci_half_width", "recovery_median_s", "per_seed"]
     if RECOVERY_STATUS not in episodes.columns or RECOVERY_TIME not in episodes.columns:
         return pd.DataFrame(columns=columns)
-    measured = episodes[episodes[RECOVERY_STATUS].notna()]
+    # "" marks a job without a penetration schedule (metrics/recovery.py): no measurement at all.
+    measured = episodes[episodes[RECOVERY_STATUS].notna() & (episodes[RECOVERY_STATUS].astype(str) != "")]
     rows = []
     for key, group in measured.sort_values("seed").groupby(CELL_KEYS, sort=True):
         status = group[RECOVERY_STATUS].astype(str)
