@@ -93,7 +93,13 @@ def test_any_valid_matrix_expands_to_the_product_with_unique_ids(methods, penetr
 
 
 def test_cost_model_reproduces_the_benched_episodes_and_scales_with_density_and_length():
-    from trustmarl_cli.plan.cost import JOB_OVERHEAD_S, estimate_cpu_s, method_factor
+    from trustmarl_cli.plan.cost import (
+        JOB_OVERHEAD_S,
+        METHOD_FACTORS,
+        REFERENCE_EPISODE_CPU_S,
+        estimate_cpu_s,
+        method_factor,
+    )
     from trustmarl_cli.spec.models import JobSpec
 
     def job(method="human", penetration=0.0, density=900.0, **scenario):
@@ -101,8 +107,10 @@ def test_cost_model_reproduces_the_benched_episodes_and_scales_with_density_and_
                        scenario=ScenarioSpec(**scenario), code_version="test")
 
     paper = job()  # the defaults are the paper's: 1 h + 5 h, 10 km, as bench/episode.py ran it
-    assert estimate_cpu_s(paper) == pytest.approx(43.3 + JOB_OVERHEAD_S, rel=1e-6)
-    assert estimate_cpu_s(job("trust-sensitive-hv", 70.0)) == pytest.approx(43.3 * 1.26 + JOB_OVERHEAD_S, rel=1e-6)
+    assert estimate_cpu_s(paper) == pytest.approx(REFERENCE_EPISODE_CPU_S + JOB_OVERHEAD_S, rel=1e-6)
+    factor = METHOD_FACTORS["trust-sensitive-hv"][0]  # measured at 70 %
+    assert estimate_cpu_s(job("trust-sensitive-hv", 70.0)) == pytest.approx(
+        REFERENCE_EPISODE_CPU_S * factor + JOB_OVERHEAD_S, rel=1e-6)
     assert method_factor("trust-sensitive-hv", 0.0) == 1.0  # no CAVs, no controller work
     assert method_factor("not-benched", 100.0) == 1.0
     half = estimate_cpu_s(job(density=450.0)) - JOB_OVERHEAD_S

@@ -21,7 +21,7 @@ from collections.abc import Iterable
 from trustmarl_cli.spec.models import JobSpec
 
 # bench/episode.py: a `human` paper episode (900 veh/h, 1 h + 5 h, 10 km mainline), 2-core development machine.
-REFERENCE_EPISODE_CPU_S = 43.3  # [s]
+REFERENCE_EPISODE_CPU_S = 57.0  # [s]
 REFERENCE_DENSITY_VPH = 900.0  # [veh/h]
 REFERENCE_SIMULATED_S = 3_600.0 + 18_000.0 + 10_000.0 / 33.3  # [s] warm-up + collection + drain (one trip)
 REFERENCE_MAINLINE_KM = 10.0  # [km]
@@ -30,13 +30,18 @@ CPU_S_PER_VEHICLE_KM = REFERENCE_EPISODE_CPU_S / (
 )  # [s / (veh km)], about 8e-4
 JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network (tiny test episodes: 0.2-0.3 s)
 
-# Controller cost relative to `human`, at the penetration [%] it was measured at (README, "Speed").
-# trust-sensitive-hv: bench/trust.py, 70 % CAV: 2.32x bare SUMO vs 1.84x for human, so 1.26.
-# game-theory plays the same games every decision step: assumed equal (not benched).
-# rule-based (one virtual-leader IDM per CAV) and methods not listed: assumed 1.0 (not benched).
+# Controller cost relative to `human`, at the penetration [%] it was measured at (README, "Speed";
+# 2026-12-12, same session and machine): human 57.0 s, trust-sensitive-hv (70 %) 69.4 s, game-theory
+# (100 %) 67.0 s, trust-marl (70 %, 10 Hz policy, machine loaded by tests) 449 s for the 6 h paper episode.
+# The learned methods share trust-marl's cost (one policy step per CAV at 10 Hz); rule-based and
+# methods not listed: assumed 1.0 (not benched).
 METHOD_FACTORS: dict[str, tuple[float, float]] = {
-    "trust-sensitive-hv": (1.26, 70.0),
-    "game-theory": (1.26, 70.0),
+    "trust-sensitive-hv": (1.22, 70.0),
+    "game-theory": (1.18, 100.0),
+    "trust-marl": (7.9, 70.0),
+    "marl": (7.9, 70.0),
+    "marl-gt": (7.9, 70.0),
+    "noncoop-marl": (7.9, 70.0),
 }
 
 
