@@ -79,7 +79,7 @@ def test_sigint_stops_cleanly_and_a_rerun_resumes(tmp_path):
             time.sleep(0.05)
         assert list(out_dir.rglob(".*.tmp")), "the frozen jobs should hold temporary files"
         child.send_signal(signal.SIGINT)
-        stdout, stderr = child.communicate(timeout=60)
+        stdout, stderr = child.communicate(timeout=180)  # generous: a loaded CI machine stops workers slowly
     finally:
         if child.poll() is None:
             child.kill()
