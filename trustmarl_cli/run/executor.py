@@ -25,8 +25,9 @@ import threading
 import time
 import traceback as traceback_module
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -286,7 +287,8 @@ class _LokyPool:
 
     def next_outcome(self) -> tuple[JobSpec, JobOutcome]:
         while True:
-            done, _ = wait(list(self._running), timeout=POLL_S, return_when=FIRST_COMPLETED)
+            with _sigint_deferred():
+                done, _ = wait(list(self._running), timeout=POLL_S, return_when=FIRST_COMPLETED)
             if done:
                 break
             overdue = self._overdue()
@@ -532,6 +534,27 @@ def _open_pool(backend: Backend, scheduler: str | Client | None, n_workers: int,
             return _DaskPool(scheduler, out_dir, episode_fn, wall_budget_s)
         case _:
             raise ValueError(f"unknown backend {backend!r}; known: loky, dask")
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C back until the block has finished, then raise KeyboardInterrupt.
+
+    `concurrent.futures.wait` holds every future's lock while it looks at them; a
+    KeyboardInterrupt landing there can leave one held, and loky's shutdown then waits on it
+    forever. Deferring the signal to the end of the (at most POLL_S long) wait avoids that.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _ignore_sigint() -> Callable[[], None]:
