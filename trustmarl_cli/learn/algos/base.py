@@ -9,6 +9,7 @@ from collections.abc import Iterable
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from trustmarl_cli.learn.config import LearnerConfig, ObservationLayout
 from trustmarl_cli.learn.networks import Actor, State, sample_lateral
@@ -139,6 +140,29 @@ class Learner:
         """θ' <- τ θ + (1 - τ) θ'."""
         for t, s in zip(target.parameters(), source.parameters()):
             t.lerp_(s, self.config.tau_polyak)
+
+    # --- twin Q critics (MASAC, MADDPG): `self.critics` / `self.target_critics`, one Q per lateral action ---
+    def target_q(self, b, next_accel: torch.Tensor) -> torch.Tensor:
+        """min_i Q'_i(s', ·, ã') of the target critics at the next step [n, 3] (call under no_grad)."""
+        return torch.min(*[
+            t.head(t.features(b.next_window, b.next_valid, b.next_nb_obs, b.next_nb_lateral, b.next_nb_accel,
+                              b.next_nb_mask), next_accel)
+            for t in self.target_critics
+        ])
+
+    def fit_critics(self, b, y: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, list[torch.Tensor]]:
+        """One step of both critics regressing Q_i(s, l, a) at the action taken on the target y.
+
+        Returns the critics' encodings of s (reused, detached, by the actor loss), the loss and
+        each critic's Q at the action taken.
+        """
+        features = [c.features(b.window, b.valid, b.nb_obs, b.nb_lateral, b.nb_accel, b.nb_mask)
+                    for c in self.critics]
+        q_taken = [c.head(f, b.accel).gather(1, b.lateral.unsqueeze(1)).squeeze(1)
+                   for c, f in zip(self.critics, features)]
+        critic_loss = sum(F.mse_loss(q, y) for q in q_taken)
+        self.optimizer_step(self.critic_opt, critic_loss, self.critics.parameters())
+        return features, critic_loss, q_taken
 
     # --- state -------------------------------------------------------------------------------
     def state_dict(self) -> dict:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from trustmarl_cli.learn.algos.base import Learner
 from trustmarl_cli.learn.networks import QCritic, gumbel_softmax_hard
@@ -50,20 +49,11 @@ class MADDPG(Learner):
         with torch.no_grad():
             logits, mean, _ = self.target_actor(b.next_window, b.next_valid, b.next_mask)
             lateral_next = gumbel_softmax_hard(logits, cfg.gumbel_temperature, gen)
-            q_next = torch.min(*[
-                t.head(t.features(b.next_window, b.next_valid, b.next_nb_obs, b.next_nb_lateral,
-                                  b.next_nb_accel, b.next_nb_mask), a_max * torch.tanh(mean))
-                for t in self.target_critics
-            ])
+            q_next = self.target_q(b, a_max * torch.tanh(mean))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (q_next * lateral_next).sum(-1)
 
         # 2. Critics (Lowe Eq 6): regress Q_i(s, a) on y at the action taken.
-        features = [c.features(b.window, b.valid, b.nb_obs, b.nb_lateral, b.nb_accel, b.nb_mask)
-                    for c in self.critics]
-        q_taken = [c.head(f, b.accel).gather(1, b.lateral.unsqueeze(1)).squeeze(1)
-                   for c, f in zip(self.critics, features)]
-        critic_loss = sum(F.mse_loss(q, y) for q in q_taken)
-        self.optimizer_step(self.critic_opt, critic_loss, self.critics.parameters())
+        features, critic_loss, q_taken = self.fit_critics(b, y)
 
         # 3. Actor (Lowe Eq 5): ascend Q_1(s, μ(s)) through the Gumbel-softmax one-hot and tanh(μ).
         logits, mean, _ = self.actor(b.window, b.valid, b.mask)

@@ -13,7 +13,6 @@ import math
 
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from trustmarl_cli.learn.algos.base import Learner
 from trustmarl_cli.learn.networks import QCritic, categorical, finite_log_probs, sample_squashed
@@ -50,21 +49,12 @@ class MASAC(Learner):
             logits, mean, log_std = self.actor(b.next_window, b.next_valid, b.next_mask)
             probs, log_probs = categorical(logits)
             a_next, _, logp_next = sample_squashed(mean, log_std, a_max, gen)
-            q_next = torch.min(*[
-                t.head(t.features(b.next_window, b.next_valid, b.next_nb_obs, b.next_nb_lateral,
-                                  b.next_nb_accel, b.next_nb_mask), a_next)
-                for t in self.target_critics
-            ])
+            q_next = self.target_q(b, a_next)
             soft_q = probs * (q_next - alpha_lat * finite_log_probs(log_probs))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (soft_q.sum(-1) - alpha_long * logp_next)
 
         # 2. Critics (Haarnoja Eq 5): both Q_i(s, l, a) regress on y at the action taken.
-        features = [c.features(b.window, b.valid, b.nb_obs, b.nb_lateral, b.nb_accel, b.nb_mask)
-                    for c in self.critics]
-        q_taken = [c.head(f, b.accel).gather(1, b.lateral.unsqueeze(1)).squeeze(1)
-                   for c, f in zip(self.critics, features)]
-        critic_loss = sum(F.mse_loss(q, y) for q in q_taken)
-        self.optimizer_step(self.critic_opt, critic_loss, self.critics.parameters())
+        features, critic_loss, q_taken = self.fit_critics(b, y)
 
         # 3. Actor (Haarnoja Eq 7), lateral in expectation, longitudinal reparameterized:
         #    E[Σ_l π(l) (α_lat log π(l) - min_i Q_i(s, l, ã)) + α_long log π(ã)].
