@@ -391,13 +391,10 @@ def train(
             TextColumn("reward {task.fields[reward]}"), console=console,
         ) as progress:
             task = progress.add_task("train", total=n_stages * steps, stage="stage ?", reward="-")
-            done_before = {"steps": 0}
-
             def on_episode(row: dict) -> None:
                 index = spec.stages().index(row["stage"])
                 progress.update(task, completed=index * steps + min(row["stage_steps"], steps),
                                 stage=f"stage {row['stage']}", reward=f"{row['episode_reward']:.3f}")
-                done_before["steps"] = row["env_steps"]
 
             try:
                 result = run_training(spec, on_episode=on_episode)

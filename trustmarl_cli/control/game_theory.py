@@ -34,8 +34,8 @@ from trustmarl_cli.control.lane_change_games import (
     apply_follower_responses,
     find_lane_change_games,
     game_counts,
+    solve_games,
 )
-from trustmarl_cli.game import solve_without_trust
 from trustmarl_cli.spec import ScenarioSpec
 
 
@@ -54,8 +54,7 @@ class GameTheoryController:
         games = find_lane_change_games(state, cav_index, self.setup)
         decision = None
         if games is not None:
-            decision = solve_without_trust(games.situation, games.has_partner & state.is_cav[
-                np.maximum(games.follower, 0)], self.setup.params)
+            decision = solve_games(state, games, self.setup)
             apply_ego_decisions(state, games, decision, self.setup, accel, lateral)
             apply_follower_responses(state, games, decision, self.setup, accel, lateral)
         n_games, n_coop = game_counts(games, decision)

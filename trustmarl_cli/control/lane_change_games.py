@@ -31,6 +31,8 @@ from trustmarl_cli.game import (
     GameDecision,
     GameParams,
     LaneChangeSituation,
+    solve_lane_change_games,
+    solve_without_trust,
 )
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm, mobil
@@ -84,16 +86,23 @@ class LaneChangeGames:
         return self.follower >= 0
 
 
+def keeps_gaps(road, movers: np.ndarray, target: LaneNeighbors) -> np.ndarray:
+    """Whether each mover may enter its lane in `target` now: s0 to the new leader and follower, and
+    MOBIL's safety criterion (Eq 4, nominal IDM) for the new follower. `target` holds the neighbours
+    of every vehicle in the lane it would move to."""
+    f = target.follower[movers]
+    nf = np.maximum(f, 0)
+    new_follower = idm.idm_acceleration(road.speed[nf], target.follower_gap[movers], road.speed[movers])
+    rear = (f < 0) | ((target.follower_gap[movers] > idm.MIN_GAP) & mobil.is_safe(new_follower))
+    return rear & (target.leader_gap[movers] > idm.MIN_GAP)
+
+
 def _follower_escape(road, follower: np.ndarray, is_cav_follower: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(direction, feasible) of each follower moving to its other mainline lane, safe now (Eq 4 and s0)."""
+    """(direction, feasible) of each follower moving to its other mainline lane, safe now (`keeps_gaps`)."""
     away = np.where(road.lane[follower] == RIGHT_LANE, LEFT, RIGHT)
     lanes = road.lane.copy()
     lanes[follower] = road.lane[follower] + away
-    aside = road.index.neighbors(lanes)
-    nf = np.maximum(aside.follower[follower], 0)
-    new_follower = idm.idm_acceleration(road.speed[nf], aside.follower_gap[follower], road.speed[follower])
-    safe = (aside.leader_gap[follower] > idm.MIN_GAP) & (aside.follower_gap[follower] > idm.MIN_GAP) & (
-        (aside.follower[follower] < 0) | mobil.is_safe(new_follower))
+    safe = keeps_gaps(road, follower, road.index.neighbors(lanes))
     on_mainline = np.isin(road.lane[follower], (RIGHT_LANE, LEFT_LANE))
     return away, safe & on_mainline & is_cav_follower
 
@@ -135,6 +144,19 @@ def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: Ga
     return LaneChangeGames(ego, direction[ego], ~approaching[ego], follower, sit, target)
 
 
+def solve_games(state: TrafficState, games: LaneChangeGames, setup: GameSetup, trust=None) -> GameDecision:
+    """The games of this step: typed by trust (Eq 19 with the invitation rule) when `trust` is given,
+    else by the partner alone (the 'Game Theory' ablation: cooperative with a CAV, Harsanyi with a human)."""
+    partner = games.has_partner
+    f = np.maximum(games.follower, 0)
+    partner_cav = partner & state.is_cav[f]
+    if trust is None:
+        return solve_without_trust(games.situation, partner_cav, setup.params)
+    t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
+    t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
+    return solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, setup.params, trust.tau)
+
+
 def change_is_safe(state: TrafficState, games: LaneChangeGames, decision: GameDecision) -> np.ndarray:
     """The metric's margins front and rear at the planned accelerations, plus MOBIL's safety criterion (Eq 4).
 
@@ -147,11 +169,7 @@ def change_is_safe(state: TrafficState, games: LaneChangeGames, decision: GameDe
     response = decision.follower_response
     row = np.where(cav_follower & (response != CHANGE_LANE), response, KEEP)
     margins_hold = ~decision.outcomes.conflict[np.arange(ego.size), row, EGO_CHANGE]
-    f = target.follower[ego]
-    fs = np.maximum(f, 0)
-    new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[ego], road.speed[ego])
-    mobil_ok = (f < 0) | ((target.follower_gap[ego] > idm.MIN_GAP) & mobil.is_safe(new_follower))
-    return margins_hold & mobil_ok & (target.leader_gap[ego] > idm.MIN_GAP)
+    return margins_hold & keeps_gaps(road, ego, target)
 
 
 def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,

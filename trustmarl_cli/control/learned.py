@@ -34,16 +34,16 @@ from trustmarl_cli.control.lane_change_games import (
     apply_follower_responses,
     find_lane_change_games,
     game_counts,
+    keeps_gaps,
+    solve_games,
 )
-from trustmarl_cli.errors import CheckpointError
-from trustmarl_cli.game import solve_lane_change_games, solve_without_trust
-from trustmarl_cli.learn.observation import build_observations, to_action_indices, to_lateral_codes
+from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.spec.models import PolicyRef
-from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, lane_change_allowed
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import AgentRewards, cooperation_factor
+from trustmarl_cli.trust.update import UniformTrust
 
 POLICIES_ENV = "TRUSTMARL_POLICIES_DIR"  # where the shipped policies are when the code is installed elsewhere
 
@@ -75,16 +75,6 @@ def default_policy_path(method: str) -> Path:
     return base / method / "policy.pt"
 
 
-class ConstantTrust:
-    """Trust inputs of the methods without trust: every pair at T(0)."""
-
-    def __init__(self, initial_trust: float):
-        self.initial_trust = initial_trust
-
-    def between(self, i, j) -> np.ndarray:
-        return np.full(np.asarray(i).shape, self.initial_trust)
-
-
 def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarray, params: TrustParams) -> np.ndarray:
     """Each agent's reward under its method (table above), for vehicle rows `rows` [-]."""
     if not method.cooperative:
@@ -98,7 +88,7 @@ def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarra
 def agent_observations(state: TrafficState, cav_index: np.ndarray, method: LearnedMethod, game_hint: np.ndarray,
                        params: TrustParams) -> tuple[np.ndarray, np.ndarray]:
     """Eq 14 observations and lateral masks of the CAVs under a method's trust inputs."""
-    trust = state.trust if (method.uses_trust and state.trust is not None) else ConstantTrust(params.initial_trust)
+    trust = state.trust if (method.uses_trust and state.trust is not None) else UniformTrust(params.tau, params.initial_trust)
     accel = state.accel if state.accel is not None else np.zeros(state.road.x.size)
     return build_observations(state.road, accel, cav_index, state.is_cav, trust.between, game_hint,
                               params.scan_range_m)
@@ -121,19 +111,12 @@ class LateralGate:
         accel = np.full(state.road.x.size, np.nan)
         games = find_lane_change_games(state, cav_index, self.setup)
         if games is not None:
-            apply_ego_decisions(state, games, self._solve(state, games), self.setup, accel, lateral)
+            apply_ego_decisions(state, games, solve_games(state, games, self.setup, self._trust(state)), self.setup, accel, lateral)
         return lateral[cav_index].astype(float)
 
-    def _solve(self, state: TrafficState, games):
-        partner = games.has_partner
-        f = np.maximum(games.follower, 0)
-        partner_cav = partner & state.is_cav[f]
-        if not self.method.uses_trust:
-            return solve_without_trust(games.situation, partner_cav, self.setup.params)
-        trust = state.trust
-        t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
-        t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
-        return solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, self.setup.params, trust.tau)
+    def _trust(self, state: TrafficState):
+        """The trust the method's games are typed by; None: typed by the partner alone (no trust)."""
+        return state.trust if self.method.uses_trust else None
 
     def execute(self, state: TrafficState, cav_index: np.ndarray, proposed: np.ndarray,
                 accel: np.ndarray) -> Actions:
@@ -158,7 +141,7 @@ class LateralGate:
             games = find_lane_change_games(gated, proposing, self.setup)
             decision = None
             if games is not None:
-                decision = self._solve(gated, games)
+                decision = solve_games(gated, games, self.setup, self._trust(gated))
                 apply_ego_decisions(gated, games, decision, self.setup, full_accel, lateral)
                 apply_follower_responses(gated, games, decision, self.setup, full_accel, lateral)
             n_games, n_coop = game_counts(games, decision)
@@ -169,16 +152,11 @@ class LateralGate:
 
     @staticmethod
     def _margins_hold(state: TrafficState, cav_index: np.ndarray, direction: np.ndarray) -> np.ndarray:
-        """MOBIL's safety criterion (Eq 4, nominal IDM) and s0 front and rear in the target lane."""
+        """A proposed change goes ahead only where `lane_change_games.keeps_gaps` holds in the target lane."""
         road = state.road
         lanes = road.lane.copy()
         lanes[cav_index] = road.lane[cav_index] + direction
-        target = road.index.neighbors(lanes)
-        f = target.follower[cav_index]
-        fs = np.maximum(f, 0)
-        new_follower = idm.idm_acceleration(road.speed[fs], target.follower_gap[cav_index], road.speed[cav_index])
-        rear = (f < 0) | ((target.follower_gap[cav_index] > idm.MIN_GAP) & mobil.is_safe(new_follower))
-        return (direction != 0) & rear & (target.leader_gap[cav_index] > idm.MIN_GAP)
+        return (direction != 0) & keeps_gaps(road, cav_index, road.index.neighbors(lanes))
 
 
 class LearnedController:
@@ -195,9 +173,6 @@ class LearnedController:
         from trustmarl_cli.learn.policy import PolicyRunner  # torch, lazily
 
         path = Path(self.policy.path) if self.policy is not None else default_policy_path(self.method.name)
-        if not path.is_file():
-            raise CheckpointError(f"{path}: checkpoint of method {self.method.name!r} not found "
-                                  f"(train one with `trustmarl train --method {self.method.name}`)")
         self.runner = PolicyRunner.from_checkpoint(path, expect_method=self.method.name,
                                                    expect_layout=OBSERVATION_LAYOUT)
         self.runner.reset(0)
@@ -228,5 +203,4 @@ class LearnedController:
         return known
 
 
-__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards",
-           "to_action_indices"]
+__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards"]

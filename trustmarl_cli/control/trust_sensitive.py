@@ -29,8 +29,8 @@ from trustmarl_cli.control.lane_change_games import (
     apply_follower_responses,
     find_lane_change_games,
     game_counts,
+    solve_games,
 )
-from trustmarl_cli.game import solve_lane_change_games
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import (
@@ -43,6 +43,7 @@ from trustmarl_cli.traffic.human_driver import (
 )
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import cooperation_factor
+from trustmarl_cli.trust.update import UniformTrust
 
 HEADWAY_GAIN_S = 0.6  # extra time headway behind a leader of trust 0 (T(0) and above: none) [s]
 MIN_YIELD_DECEL = 0.5  # yielding braking cap at T = τ (λ = 0); it grows to CAV_MAX_DECEL at T = 1 [m/s^2]
@@ -62,16 +63,6 @@ def yield_decel_cap(trust, tau: float) -> np.ndarray:
     return MIN_YIELD_DECEL + (CAV_MAX_DECEL - MIN_YIELD_DECEL) * cooperation_factor(trust, tau)
 
 
-class _NoTrust:
-    """Stand-in view when a state carries no trust (hand-built states): everyone at T(0)."""
-
-    def __init__(self, params: TrustParams):
-        self.tau, self.initial_trust = params.tau, params.initial_trust
-
-    def between(self, i, j) -> np.ndarray:
-        return np.full(np.asarray(i).shape, self.initial_trust)
-
-
 class TrustSensitiveController:
     """Trust-typed games, trust-scaled headway and trust-gated yielding (ref [59])."""
 
@@ -83,7 +74,8 @@ class TrustSensitiveController:
         self.trust_params = TrustParams.for_scenario(scenario)
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
-        trust = state.trust if state.trust is not None else _NoTrust(self.trust_params)
+        p = self.trust_params
+        trust = state.trust if state.trust is not None else UniformTrust(p.tau, p.initial_trust)
         n = state.road.x.size
         accel = np.full(n, np.nan)
         lateral = np.zeros(n, dtype=np.int8)
@@ -92,12 +84,7 @@ class TrustSensitiveController:
         games = find_lane_change_games(state, cav_index, self.setup)
         decision = None
         if games is not None:
-            partner = games.has_partner
-            f = np.maximum(games.follower, 0)
-            partner_cav = partner & state.is_cav[f]
-            t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
-            t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
-            decision = solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, self.setup.params, trust.tau)
+            decision = solve_games(state, games, self.setup, trust)
             apply_ego_decisions(state, games, decision, self.setup, accel, lateral)
             apply_follower_responses(state, games, decision, self.setup, accel, lateral)
         n_games, n_coop = game_counts(games, decision)

@@ -31,7 +31,8 @@ from pettingzoo import ParallelEnv
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_lateral_codes
-from trustmarl_cli.run.episode import OpenEpisode
+from trustmarl_cli.run.episode import OpenEpisode, plan_job_demand
+from trustmarl_cli.run.stepper import EpisodeClock
 from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.trust.params import TrustParams
 
@@ -141,9 +142,7 @@ class MergingParallelEnv(ParallelEnv):
         self.render_mode = None
         self.agents: list[str] = []
         self._decision: Decision | None = None
-        from trustmarl_cli.run.episode import plan_job_demand
-
-        plan = plan_job_demand(job, job.scenario.end_of_collection_s + job.scenario.max_drain_s)
+        plan = plan_job_demand(job, EpisodeClock.for_scenario(job.scenario, None).hard_end_s)  # the episode's own plan
         self.possible_agents = [f"cav_{slot}" for slot in np.flatnonzero(plan.is_cav)]
 
     def observation_space(self, agent):

@@ -136,3 +136,15 @@ class TrustView:
         """T_ij for local index arrays i (truster) and j (trusted); T(0) for pairs never met [-]."""
         i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
         return self.memory.lookup(self.rows[i], self.rows[j])
+
+
+@dataclass(frozen=True)
+class UniformTrust:
+    """A view with every pair at T(0): methods without trust, and states that carry none."""
+
+    tau: float
+    initial_trust: float
+
+    def between(self, i, j) -> np.ndarray:
+        """T(0) for every pair (i, j) [-]."""
+        return np.full(np.asarray(i).shape, self.initial_trust)
