@@ -77,12 +77,7 @@ def plot_metric_grid(
                              shared_zero, density)
             if shared_zero is not None:
                 _draw_shared_zero(ax, shared_zero[shared_zero["density"] == density], metric)
-            if row == 0:
-                ax.set_title(f"density {density:g} veh/h")
-            if col == 0:
-                ax.set_ylabel(label)
-            if row == len(METRICS) - 1:
-                ax.set_xlabel("CAV penetration (%)")
+            _label_grid_cell(ax, row, col, len(METRICS), f"density {density:g} veh/h", label, "CAV penetration (%)")
             ax.set_xticks(penetrations)
             ax.grid(True, alpha=0.3)
     handles, labels = _unique_legend(axes)
@@ -128,6 +123,16 @@ def _draw_shared_zero(ax, zero: pd.DataFrame, metric: str) -> None:
     below = min(half, mean)  # clipped at 0 like the bands
     ax.errorbar([0.0], [mean], yerr=None if math.isnan(half) else [[below], [half]],
                 fmt="D", color="black", capsize=4, markersize=7, zorder=5, label=SHARED_ZERO_LABEL)
+
+
+def _label_grid_cell(ax, row: int, col: int, n_rows: int, column_title: str, row_label: str, x_label: str) -> None:
+    """Titles on the top row, the metric on the left column, the x axis on the bottom row of a grid."""
+    if row == 0:
+        ax.set_title(column_title)
+    if col == 0:
+        ax.set_ylabel(row_label)
+    if row == n_rows - 1:
+        ax.set_xlabel(x_label)
 
 
 def _unique_legend(axes) -> tuple[list, list[str]]:
@@ -404,12 +409,7 @@ def plot_capacity(cells: pd.DataFrame, metrics: Mapping[str, str], out_path: Pat
                 # every capacity metric is non-negative: the band is clipped at 0 like the grid's
                 ax.fill_between(x, np.maximum(mean - half, 0.0), mean + half, color=colors.get(method, "grey"),
                                 alpha=0.2, linewidth=0)
-            if row == 0:
-                ax.set_title(f"{penetration:g} % CAV")
-            if col == 0:
-                ax.set_ylabel(label)
-            if row == len(metrics) - 1:
-                ax.set_xlabel("demand (veh/h)")
+            _label_grid_cell(ax, row, col, len(metrics), f"{penetration:g} % CAV", label, "demand (veh/h)")
             ax.grid(True, alpha=0.3)
     handles, labels = _unique_legend(axes)
     fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 4), frameon=False,
