@@ -22,6 +22,8 @@ from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs
 from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_binary
 from trustmarl_cli.spec import JobSpec, ScenarioSpec
 
+LEARNED_TARGET_METHODS = ("trust-marl", "marl", "marl-gt", "noncoop-marl")
+
 
 def bare_sumo_seconds(job: JobSpec) -> float:
     scenario = job.scenario
@@ -78,7 +80,9 @@ def print_comparison(job: JobSpec, bare: float, ours: float, tables: dict, targe
 def main() -> None:
     args = episode_parser(__doc__.splitlines()[0], method="human", penetration=0.0).parse_args()
     job = job_from(args)
-    print_comparison(job, *compare_with_bare_sumo(job), target=2.0)
+    # Issue targets: 2x for the human model, 3x for a learned method deciding at 10 Hz.
+    target = 3.0 if args.method in LEARNED_TARGET_METHODS else 2.0
+    print_comparison(job, *compare_with_bare_sumo(job), target=target)
 
 
 if __name__ == "__main__":

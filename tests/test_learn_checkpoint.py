@@ -59,7 +59,7 @@ def test_round_trip_and_policy_runner(tmp_path):
         assert np.array_equal(lat, lat2) and np.allclose(acc, acc2, atol=1e-6)
     # slot 4 leaves: its state is forgotten, slot 1 keeps its own
     runner.act([1], obs[1:2], mask[1:2])
-    assert float(runner.h[4].abs().sum()) == 0.0 and float(runner.h[1].abs().sum()) > 0.0
+    assert float(np.abs(runner.h[4]).sum()) == 0.0 and float(np.abs(runner.h[1]).sum()) > 0.0
 
 
 @pytest.mark.parametrize("algo", ["masac", "mappo"])

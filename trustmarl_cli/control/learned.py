@@ -103,7 +103,12 @@ class LateralGate:
         self.trust_params = TrustParams.for_scenario(scenario)
 
     def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
-        """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input."""
+        """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input.
+
+        The games run at the human-model steps only; between them the input reads 0 (no
+        recommendation) and the LSTM carries the last one. Training (`train/env.py`) and the
+        controller both call this, so a policy is evaluated on the input it was trained on.
+        """
         hint = np.zeros(cav_index.size)
         if not self.method.uses_game or state.human is None:
             return hint
@@ -178,29 +183,13 @@ class LearnedController:
         self.runner.reset(0)
         self.gate = LateralGate(self.method, scenario)
         self.decision_interval_s = scenario.policy_decision_interval_s
-        self._hint = np.zeros(0)
-        self._hint_slot = np.zeros(0, dtype=np.int64)
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
         slots = state.slot[cav_index]
-        hint = self._game_hint(state, cav_index, slots)
+        hint = self.gate.recommend(state, cav_index)
         obs, mask = agent_observations(state, cav_index, self.method, hint, self.gate.trust_params)
         lateral_idx, accel = self.runner.act(slots, obs, mask)
         return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
-
-    def _game_hint(self, state: TrafficState, cav_index: np.ndarray, slots: np.ndarray) -> np.ndarray:
-        """The game's recommendation, computed at the game steps and held by vehicle slot in between."""
-        if state.human is not None:
-            self._hint, self._hint_slot = self.gate.recommend(state, cav_index), slots
-            return self._hint
-        known = np.zeros(slots.size)
-        if self._hint_slot.size:
-            order = np.argsort(self._hint_slot)
-            pos = np.searchsorted(self._hint_slot[order], slots)
-            pos = np.minimum(pos, order.size - 1)
-            hit = self._hint_slot[order][pos] == slots
-            known[hit] = self._hint[order][pos[hit]]
-        return known
 
 
 __all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards"]

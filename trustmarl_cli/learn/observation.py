@@ -75,28 +75,39 @@ def lateral_mask(road: RoadState, cav_index: np.ndarray) -> np.ndarray:
     return np.stack([np.ones(cav_index.size, dtype=bool), direction == LEFT, direction == RIGHT], axis=1)
 
 
-def _slot_features(road: RoadState, cav: np.ndarray, lane_offset: int, scan_range_m: float,
-                   is_cav: np.ndarray, trust_between: TrustLookup) -> np.ndarray:
-    """[n_cav, 2, 5]: leader then follower in the lane `lane_offset` beside each CAV's own, each (dx, dv, present, trust, is_cav).
+_LANE_BLOCKS = (0, +1, -1)  # the local block's lane order: own, left, right (SLOTS)
+
+
+def _slot_features(road: RoadState, cav: np.ndarray, scan_range_m: float, is_cav: np.ndarray,
+                   trust_between: TrustLookup) -> np.ndarray:
+    """[n_cav, 6 * 5]: the leader and the follower in the own, left and right lane of each CAV
+    (SLOTS order), each (dx, dv, present, trust, is_cav).
 
     dx is the bumper-to-bumper gap over d_s, positive ahead and negative behind; a slot is
     present when the neighbour's front bumper is within d_s of the ego's. An empty slot reads
-    dx = ±1 (free to the edge of the scan range), dv = trust = is_cav = 0.
+    dx = ±1 (free to the edge of the scan range), dv = trust = is_cav = 0. All 6 slots of
+    all CAVs are one neighbour query and one trust lookup.
     """
-    near = road.index.neighbors(road.lane + lane_offset)
-    out = np.zeros((cav.size, 2, len(SLOT_FEATURES)))
-    for k, (who, gap, sign) in enumerate(((near.leader[cav], near.leader_gap[cav], 1.0),
-                                          (near.follower[cav], near.follower_gap[cav], -1.0))):
-        safe = np.maximum(who, 0)
-        present = (who >= 0) & (np.abs(road.x[safe] - road.x[cav]) <= scan_range_m)
-        out[:, k, 0] = np.where(present, sign * np.minimum(gap, scan_range_m) / scan_range_m, sign)
-        out[:, k, 1] = np.where(present, (road.speed[safe] - road.speed[cav]) / DV_SCALE_MPS, 0.0)
-        out[:, k, 2] = present
-        if present.any():
-            rows = np.flatnonzero(present)
-            out[rows, k, 3] = trust_between(cav[rows], who[rows])
-        out[:, k, 4] = present & is_cav[safe]
-    return out
+    n = cav.size
+    rows = np.tile(cav, len(_LANE_BLOCKS))
+    target = road.lane[rows] + np.repeat(_LANE_BLOCKS, n)
+    near = road.index.neighbors_of(rows, target)
+    # [2, 3n]: leader then follower, for (lane block, CAV) in block-major order
+    who = np.stack([near.leader, near.follower])
+    gap = np.stack([near.leader_gap, near.follower_gap])
+    sign = np.array([[1.0], [-1.0]])
+    safe = np.maximum(who, 0)
+    present = (who >= 0) & (np.abs(road.x[safe] - road.x[rows]) <= scan_range_m)
+    out = np.zeros((2, rows.size, len(SLOT_FEATURES)))
+    out[..., 0] = np.where(present, sign * np.minimum(gap, scan_range_m) / scan_range_m, sign)
+    out[..., 1] = np.where(present, (road.speed[safe] - road.speed[rows]) / DV_SCALE_MPS, 0.0)
+    out[..., 2] = present
+    kind, at = np.nonzero(present)
+    if kind.size:
+        out[kind, at, 3] = trust_between(rows[at], who[kind, at])
+    out[..., 4] = present & is_cav[safe]
+    # (kind, block, cav, feature) -> (cav, block, kind, feature): SLOTS order per CAV
+    return out.reshape(2, len(_LANE_BLOCKS), n, -1).transpose(2, 1, 0, 3).reshape(n, len(SLOTS) * len(SLOT_FEATURES))
 
 
 def _group_features(road: RoadState, cav: np.ndarray, scan_range_m: float) -> np.ndarray:
@@ -106,19 +117,16 @@ def _group_features(road: RoadState, cav: np.ndarray, scan_range_m: float) -> np
     xs = road.x[order]
     speed_cumsum = np.concatenate([[0.0], np.cumsum(road.speed[order])])
     x = road.x[cav]
-    bounds = (
-        (np.searchsorted(xs, x - scan_range_m, side="left"), np.searchsorted(xs, x, side="left")),
-        (np.searchsorted(xs, x, side="right"), np.searchsorted(xs, x + scan_range_m, side="right")),
-    )
-    out = np.empty((cav.size, N_GROUP))
+    n = cav.size
+    left = np.searchsorted(xs, np.concatenate([x - scan_range_m, x]), side="left")
+    right = np.searchsorted(xs, np.concatenate([x, x + scan_range_m]), side="right")
+    lo = np.stack([left[:n], right[:n]])  # [side, cav]: upstream, downstream
+    hi = np.stack([left[n:], right[n:]])
+    count = hi - lo
+    mean_speed = np.where(count > 0, (speed_cumsum[hi] - speed_cumsum[lo]) / np.maximum(count, 1), road.speed[cav])
     per_km = 1000.0 / scan_range_m
-    for k, (lo, hi) in enumerate(bounds):
-        count = hi - lo
-        mean_speed = np.where(count > 0, (speed_cumsum[hi] - speed_cumsum[lo]) / np.maximum(count, 1),
-                              road.speed[cav])
-        out[:, 2 * k] = count * per_km / DENSITY_SCALE_VPKM
-        out[:, 2 * k + 1] = mean_speed / SPEED_SCALE_MPS
-    return out
+    return np.stack([count * per_km / DENSITY_SCALE_VPKM, mean_speed / SPEED_SCALE_MPS], axis=-1) \
+        .transpose(1, 0, 2).reshape(n, N_GROUP)
 
 
 def build_observations(road: RoadState, accel: np.ndarray, cav_index: np.ndarray, is_cav: np.ndarray,
@@ -146,11 +154,7 @@ def build_observations(road: RoadState, accel: np.ndarray, cav_index: np.ndarray
     ego[:, 6] = (lane == ACCEL_LANE) & (x < road.merge_start_x)  # on the ramp proper
     ego[:, 7] = lane == ACCEL_LANE  # still to merge
 
-    local = np.concatenate([
-        _slot_features(road, cav, 0, scan_range_m, is_cav, trust_between),
-        _slot_features(road, cav, +1, scan_range_m, is_cav, trust_between),
-        _slot_features(road, cav, -1, scan_range_m, is_cav, trust_between),
-    ], axis=1).reshape(n, -1)
+    local = _slot_features(road, cav, scan_range_m, is_cav, trust_between)
     group = _group_features(road, cav, scan_range_m)
     game = np.asarray(game_recommendation, dtype=float).reshape(n, 1)
 

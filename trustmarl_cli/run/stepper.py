@@ -286,11 +286,14 @@ class EpisodeStepper:
             view, partner, leader_gap = observation.view, observation.partner, human.own.leader_gap
         else:
             view = self.observer.view_for(slots)
-            own = road.index.neighbors(road.lane)
-            partner, leader_gap = np.where(is_cav, own.leader, -1), own.leader_gap
         # Rewards are the CAV agents' (Eqs 7-13); traffic without CAVs has no agent to reward.
         wanted = is_cav.any() and (human is not None or self.rewards_every_step)
-        rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap, human is not None) if wanted else None
+        rewards = None
+        if wanted:
+            if human is None:
+                own = road.index.neighbors(road.lane)
+                partner, leader_gap = np.where(is_cav, own.leader, -1), own.leader_gap
+            rewards = self._rewards(road, is_cav, slots, view, partner, leader_gap, human is not None)
         state = TrafficState(
             time_s=self.time_s, road=road, params=params, human=human, is_cav=is_cav,
             is_ramp=fleet.plan.is_ramp[slots], has_merged=fleet.has_merged[slots], slot=slots, trust=view,
@@ -329,20 +332,16 @@ class EpisodeStepper:
         state = pending.state
         cav_index = np.flatnonzero(state.is_cav)
         human = state.human
-        if human is not None:
-            lateral, accel = human.lateral.copy(), human.accel_override.copy()
-        else:  # between human-model steps only the CAVs are commanded
-            lateral, accel = np.zeros(state.road.x.size, dtype=np.int8), np.full(state.road.x.size, np.nan)
+        if human is None:  # between human-model steps only the CAVs' accelerations are commanded
+            self._apply_between(pending, cav_index, actions)
+            return
+        lateral, accel = human.lateral.copy(), human.accel_override.copy()
         if actions is not None and cav_index.size:
             lateral[cav_index] = actions.lateral
             accel[cav_index] = actions.accel
             self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
-        if human is not None:
-            self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
+        self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
         ids, code = pending.ids, pending.code
-        commanded = human is not None or cav_index.size
-        if not commanded:
-            return
         changing = np.flatnonzero(lateral != 0)
         if changing.size:
             self.session.change_lanes([ids[k] for k in changing], self.lanes.index[code[changing]] + lateral[changing],
@@ -350,3 +349,18 @@ class EpisodeStepper:
         sent = np.flatnonzero(~np.isnan(accel))
         if sent.size:
             self.session.set_accelerations([ids[k] for k in sent], accel[sent], pending.hold_s)
+
+    def _apply_between(self, pending: _Decision, cav_index: np.ndarray, actions: Actions | None) -> None:
+        """A controller step between human-model steps: only the CAVs are commanded."""
+        if actions is None or not cav_index.size:
+            return
+        self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
+        ids, code = pending.ids, pending.code
+        lateral = np.asarray(actions.lateral)
+        changing = cav_index[lateral != 0]
+        if changing.size:
+            self.session.change_lanes([ids[k] for k in changing],
+                                      self.lanes.index[code[changing]] + lateral[lateral != 0], pending.hold_s)
+        accel = np.asarray(actions.accel, dtype=float)
+        sent = ~np.isnan(accel)
+        self.session.set_accelerations([ids[k] for k in cav_index[sent]], accel[sent], pending.hold_s)

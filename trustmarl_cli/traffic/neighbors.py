@@ -52,16 +52,21 @@ class LaneIndex:
 
         In its own lane a vehicle finds itself, and is stepped over.
         """
-        n = self.x.size
-        target_lane = np.broadcast_to(target_lane, (n,))
-        own = target_lane == self.lane
-        query = target_lane * _LANE_STRIDE + self.x
-        above = np.where(own, self.rank + 1, np.searchsorted(self.sorted_keys, query, side="right"))
-        below = np.where(own, self.rank - 1, above - 1)
+        return self.neighbors_of(slice(None), np.broadcast_to(target_lane, (self.x.size,)))
+
+    def neighbors_of(self, rows, target_lane) -> LaneNeighbors:
+        """`neighbors` for the vehicles at `rows` only (an index array, repeats allowed), each with its
+        own `target_lane`; the results are in the order of `rows`."""
+        lane, x, rank = self.lane[rows], self.x[rows], self.rank[rows]
+        target_lane = np.asarray(target_lane)
+        own = target_lane == lane
+        query = target_lane * _LANE_STRIDE + x
+        above = np.where(own, rank + 1, np.searchsorted(self.sorted_keys, query, side="right"))
+        below = np.where(own, rank - 1, above - 1)
         leader = self._pick(above, target_lane)
         follower = self._pick(below, target_lane)
-        leader_gap = np.where(leader >= 0, self.x[leader] - self.length[leader] - self.x, np.inf)
-        follower_gap = np.where(follower >= 0, self.x - self.length - self.x[follower], np.inf)
+        leader_gap = np.where(leader >= 0, self.x[leader] - self.length[leader] - x, np.inf)
+        follower_gap = np.where(follower >= 0, x - self.length[rows] - self.x[follower], np.inf)
         return LaneNeighbors(leader, leader_gap, follower, follower_gap)
 
     def _pick(self, rank, target_lane):
