@@ -165,12 +165,17 @@ def yielding_accel(road: RoadState, params: DriverParams, cf_accel: np.ndarray, 
 def lane_change_direction(road: RoadState) -> np.ndarray:
     """The only lane change each vehicle may consider: LEFT, RIGHT or KEEP (none).
 
-    Left from the right lane anywhere, or from the acceleration lane along it;
-    right from the left lane. Nobody enters the acceleration lane from the
-    mainline: it ends. With two mainline lanes no vehicle has two options, so
-    MOBIL needs one pass.
+    Left from the right lane anywhere, or from the acceleration lane along it
+    up to and including its end; right from the left lane. Nobody enters the
+    acceleration lane from the mainline: it ends. With two mainline lanes no
+    vehicle has two options, so MOBIL needs one pass.
+
+    Lane 0 downstream of the merge start is the acceleration lane only (a dead
+    end), so it has no upper bound: SUMO stops a merger that found no gap with
+    its front bumper at the lane end, x = accel_lane_end_x, still on the lane
+    and still to merge (docs/decisions/learning.md, 'A merger at the lane end').
     """
-    on_accel_lane = (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x) & (road.x < road.accel_lane_end_x)
+    on_accel_lane = (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x)
     left = (road.lane == RIGHT_LANE) | on_accel_lane
     return np.where(left, LEFT, np.where(road.lane == LEFT_LANE, RIGHT, KEEP)).astype(np.int8)
 
