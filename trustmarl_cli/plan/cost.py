@@ -32,16 +32,16 @@ JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network 
 
 # Controller cost relative to `human`, at the penetration [%] it was measured at (README, "Speed";
 # 2026-12-12, same session and machine): human 57.0 s, trust-sensitive-hv (70 %) 69.4 s, game-theory
-# (100 %) 67.0 s, trust-marl (70 %, 10 Hz policy, machine loaded by tests) 449 s for the 6 h paper episode.
-# The learned methods share trust-marl's cost (one policy step per CAV at 10 Hz); rule-based and
+# (100 %) 67.0 s for the 6 h paper episode; trust-marl (70 %, 10 Hz policy, numpy inference) 283 s against
+# human's 60.0 s measured back to back on 2026-12-13 (version 0.3.0). The learned methods share trust-marl's cost (one policy step per CAV at 10 Hz); rule-based and
 # methods not listed: assumed 1.0 (not benched).
 METHOD_FACTORS: dict[str, tuple[float, float]] = {
     "trust-sensitive-hv": (1.22, 70.0),
     "game-theory": (1.18, 100.0),
-    "trust-marl": (7.9, 70.0),
-    "marl": (7.9, 70.0),
-    "marl-gt": (7.9, 70.0),
-    "noncoop-marl": (7.9, 70.0),
+    "trust-marl": (4.7, 70.0),
+    "marl": (4.7, 70.0),
+    "marl-gt": (4.7, 70.0),
+    "noncoop-marl": (4.7, 70.0),
 }
 
 
