@@ -124,10 +124,11 @@ def test_methods_lists_the_registry(workdir):
 def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
     import trustmarl_cli.report
 
-    calls = []
+    calls, baselines = [], []
 
-    def fake_build_report(results_dirs, out_dir, training=()):
+    def fake_build_report(results_dirs, out_dir, training=(), paired_baselines=()):
         calls.append((results_dirs, out_dir, list(training)))
+        baselines.append(tuple(paired_baselines))
         return out_dir / "report.md"
 
     monkeypatch.setattr(trustmarl_cli.report, "build_report", fake_build_report)
@@ -140,13 +141,18 @@ def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
     assert result.exit_code == 0, result.output
     assert calls[-1] == ([Path("results/tiny"), Path("results/other")], Path("results/tiny/report"),
                          [Path("training_a.parquet")])
+    assert baselines[-1] == ("rule-based", "human")  # the default paired baselines
+    result = CliRunner().invoke(app, ["report", "results/tiny", "--paired-against", "game-theory",
+                                      "--paired-against", "human"])
+    assert result.exit_code == 0, result.output
+    assert baselines[-1] == ("game-theory", "human")
 
 
 def test_report_errors_exit_with_their_code(workdir, monkeypatch):
     import trustmarl_cli.report
     from trustmarl_cli.errors import ResultsError
 
-    def broken(results_dirs, out_dir, training=()):
+    def broken(results_dirs, out_dir, training=(), paired_baselines=()):
         raise ResultsError(f"{results_dirs[0]}: no episodes found")
 
     monkeypatch.setattr(trustmarl_cli.report, "build_report", broken)

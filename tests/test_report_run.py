@@ -60,6 +60,7 @@ seeds: [0, 1]
 SECTIONS_WITH_DATA = (
     "## Paper vs measured", "## Collision rate, travel time, jerk and delay (Figure 5)",
     "## Reductions relative to the rule-based baseline (Table 3)", "## Paired comparisons against `rule-based`",
+    "## Paired comparisons against `human`",
     "## Demand profile (Figure 6)", "## Flow over time (Figure 7)", "## Training reward (Figure 4)",
     "## Capacity curves", "## Time-space diagram of the merge zone", "## Trust over time",
     "## Every cell",
@@ -141,6 +142,14 @@ def test_numbers_agree_with_pandas(runs):
     assert got["n_pairs"] == 2 and got["mean_diff"] == pytest.approx(diff.mean())
     assert got["ci_half_width"] == pytest.approx(ci_half_width(diff, CI_LEVEL))
     assert bool(got["excludes_zero"]) == (abs(diff.mean()) > got["ci_half_width"])
+
+    # ... and against human (the second default baseline), which folder A holds at 70 %
+    vs_human = delay.loc["rule-based", "mean_travel_time_s"] - delay.loc["human", "mean_travel_time_s"]
+    paired = pd.read_csv(out / "paired_vs_human.csv")
+    got = paired[(paired["method"] == "rule-based") & (paired["penetration"] == 70)
+                 & (paired["density"] == 900) & (paired["metric"] == "mean_travel_time_s")].iloc[0]
+    assert got["n_pairs"] == 2 and got["mean_diff"] == pytest.approx(vs_human.mean())
+    assert "human" not in set(paired["method"])
 
 
 class _Collector(HTMLParser):

@@ -341,16 +341,21 @@ def report(
         help="results folders written by `trustmarl run` (merged; a job in several counts once), "
              "and optionally training-curve files (*.parquet)")],
     out: Annotated[Path | None, typer.Option("--out", help="report folder [default: first RESULTS_DIR/report]")] = None,
+    paired_against: Annotated[list[str] | None, typer.Option(
+        "--paired-against", help="a method to pair every other method with, seed by seed (repeat for several) "
+                                 "[default: rule-based, and human where the results hold it]")] = None,
 ) -> None:
     """Build report.md, a self-contained report.html, their figures and CSV tables from results folders."""
     from trustmarl_cli.report import build_report
+    from trustmarl_cli.report.build import PAIRED_BASELINES
 
     with _user_errors():
         dirs = [p for p in paths if not (p.suffix == ".parquet" and p.is_file())]
         training = [p for p in paths if p.suffix == ".parquet" and p.is_file()]
         if not dirs:
             raise ResultsError("give at least one results folder (training files alone make no report)")
-        report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training)
+        report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training,
+                                 paired_baselines=tuple(paired_against) if paired_against else PAIRED_BASELINES)
     Console().print(str(report_md), highlight=False, soft_wrap=True)
 
 

@@ -63,7 +63,13 @@ REPORT_MD = "report.md"
 REPORT_HTML = "report.html"
 CELLS_CSV = "cells.csv"
 TABLE3_CSV = "table3_reductions.csv"
-PAIRED_CSV = "paired_vs_rule_based.csv"
+PAIRED_BASELINES = (BASELINE_METHOD, "human")
+"""Baselines of the paired comparisons: the paper's (Table 3) and the all-human reference at the same seeds."""
+
+
+def paired_csv_name(baseline: str) -> str:
+    """`paired_vs_rule_based.csv` for `rule-based`, and so on."""
+    return "paired_vs_" + "".join(c if c.isalnum() else "_" for c in baseline) + ".csv"
 RECOVERY_CSV = "table4_recovery.csv"
 CAPACITY_CSV = "capacity.csv"
 TRAINING_CSV = "training_curves.csv"
@@ -85,13 +91,15 @@ def build_report(
     flow_penetration: float | None = None,
     level: float = CI_LEVEL,
     training: Sequence[Path] = (),
+    paired_baselines: Sequence[str] = PAIRED_BASELINES,
 ) -> Path:
     """Write the report of one or more results folders into `out_dir` and return the path of `report.md`.
 
     `training` adds training-curve Parquet files to those found under each folder's `training/`.
     The flow figure shows `flow_density` (default: the highest density with flow data) at
     `flow_penetration` (default: the highest penetration with flow data at that density).
-    Skipped files are listed in the report.
+    `paired_baselines`: one paired-comparison section against each of these methods that the
+    results hold. Skipped files are listed in the report.
     """
     dirs = [Path(results_dir)] if isinstance(results_dir, (str, Path)) else [Path(d) for d in results_dir]
     out_dir = Path(out_dir)
@@ -140,7 +148,9 @@ def build_report(
              "(docs/metrics.md)."),
         Para(_zero_note(penetrations, differs)),
         *_reduction_section(episodes, densities, level, out_dir),
-        *_paired_section(episodes, level, out_dir),
+        # The paper's baseline always gets its section (saying so when it is missing); others only when present.
+        *(block for baseline in paired_baselines if baseline == BASELINE_METHOD or baseline in methods
+          for block in _paired_section(episodes, baseline, level, out_dir)),
         *_recovery_section(episodes, level, out_dir),
         *_demand_section(flows, flow_cell, out_dir),
         *_flow_section(flows, flow_cell, flow_density, flow_penetration, out_dir, colors),
@@ -298,14 +308,15 @@ def _fmt(value: float, digits: int = 2) -> str:
     return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
-def _paired_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> list[Block]:
-    title = Heading(f"Paired comparisons against `{BASELINE_METHOD}`")
-    if BASELINE_METHOD not in set(episodes["method"]):
-        return [title, Para(f"The `{BASELINE_METHOD}` baseline is not in these results, so there is nothing to pair with.")]
-    diffs = paired_differences(episodes, level=level)
+def _paired_section(episodes: pd.DataFrame, baseline: str, level: float, out_dir: Path) -> list[Block]:
+    title = Heading(f"Paired comparisons against `{baseline}`")
+    if baseline not in set(episodes["method"]):
+        return [title, Para(f"The `{baseline}` baseline is not in these results, so there is nothing to pair with.")]
+    diffs = paired_differences(episodes, baseline=baseline, level=level)
     if diffs.empty:
-        return [title, Para(f"No method shares a cell (CAV penetration above 0 %) and seed with `{BASELINE_METHOD}`.")]
-    diffs.to_csv(out_dir / PAIRED_CSV, index=False)
+        return [title, Para(f"No method shares a cell (CAV penetration above 0 %) and seed with `{baseline}`.")]
+    csv_name = paired_csv_name(baseline)
+    diffs.to_csv(out_dir / csv_name, index=False)
     header = ["Method", "CAV penetration (%)", "Density (veh/h)", "Pairs",
               *(label for m, label in PAIRED_METRICS.items() if m in set(diffs["metric"]))]
     rows = []
@@ -324,11 +335,11 @@ def _paired_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> list
         rows.append([method, f"{penetration:g}", f"{density:g}", str(int(group["n_pairs"].max())), *cells])
     return [
         title,
-        Para(f"Method minus `{BASELINE_METHOD}`, seed by seed in the same cell (same arrivals and drivers): mean "
+        Para(f"Method minus `{baseline}`, seed by seed in the same cell (same arrivals and drivers): mean "
              f"difference ± {level * 100:g} % CI half-width over the seed pairs. **Bold**: the CI excludes zero. "
              "Negative is better for collisions, travel time, jerk and delay; positive for throughput. "
              "0 % cells are left out (every method drives the same traffic there). "
-             f"CSV with the interval bounds and both means: [{PAIRED_CSV}]({PAIRED_CSV})."),
+             f"CSV with the interval bounds and both means: [{csv_name}]({csv_name})."),
         table(header, rows),
     ]
 
