@@ -2,7 +2,7 @@
 
 Defaults (LearnerConfig): batch 64, window k = 10, hidden 64, M = 8 neighbours; 30 agents per
 decision step, one torch thread. Off-policy: seconds per gradient update. On-policy: one
-rollout (rollout_steps x 30 agent transitions) per update, all its epochs and minibatches.
+rollout (rollout_length x 30 agent transitions: 128 steps for MAPPO, 16 for MAA2C) per update, all its epochs and minibatches.
 
     PYTHONPATH=. .venv/bin/python bench/train.py
     PYTHONPATH=. .venv/bin/python bench/train.py --updates 20 --threads 2
@@ -52,7 +52,7 @@ def bench_updates(algo: str, updates: int) -> float:
         for _ in range(updates):
             learner.update_on(learner.buffer.sample(64, 10, learner.rng))
         return (time.perf_counter() - start) / updates
-    fill(learner, learner.config.rollout_steps, rng)
+    fill(learner, learner.rollout_length, rng)
     start = time.perf_counter()
     learner.update_on(learner.buffer)
     return time.perf_counter() - start
@@ -117,10 +117,10 @@ def main() -> None:
         if ALGORITHMS[algo].off_policy:
             print(f"{algo:7s} {seconds * 1e3:7.1f} ms/update   {1 / seconds:6.1f} updates/s")
         else:
-            rows = cfg.rollout_steps * N_AGENTS
+            rows = build_learner(algo, OBSERVATION_LAYOUT, cfg, seed=0).rollout_length * N_AGENTS
             print(f"{algo:7s} {seconds * 1e3:7.1f} ms/rollout ({rows} transitions)   {1 / seconds:6.2f} rollouts/s")
     us = bench_inference(args.inference_steps) * 1e6
-    print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (one LSTMCell step)")
+    print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (one LSTM cell step, numpy)")
     for with_updates in (False, True):
         rate, steps, updates = bench_environment(args.env_episodes, with_updates)
         label = f"with updates (UTD {LearnerConfig().updates_per_step:g}, {updates} updates)" if with_updates \

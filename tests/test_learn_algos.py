@@ -45,3 +45,16 @@ def test_masac_alpha_tuning_moves_both_temperatures():
     for episode in range(3):
         run_episode(learner, env_seed=episode, train=True)
     assert np.all(np.abs((learner.log_alpha.detach() - start).numpy()) > 1e-3)
+
+
+def test_on_policy_learners_update_once_per_their_own_rollout():
+    # 300 decision steps: MAPPO updates once per rollout_steps (60), MAA2C once per a2c_rollout_steps,
+    # its n-step horizon (Mnih 2016), so it gets several times MAPPO's rollouts.
+    counts = {}
+    for algo in ("mappo", "maa2c"):
+        learner = build_learner(algo, TOY_LAYOUT, TOY_CONFIG, seed=0)
+        for episode in range(5):
+            run_episode(learner, env_seed=episode, train=True)
+        counts[algo] = learner.updates
+    assert counts["mappo"] == 300 // TOY_CONFIG.rollout_steps
+    assert counts["maa2c"] == 300 // TOY_CONFIG.a2c_rollout_steps

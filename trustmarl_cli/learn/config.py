@@ -63,7 +63,11 @@ class LearnerConfig:
     """Ours: Gumbel-softmax temperature of the lateral action (MADDPG, Lowe 2017) [-]."""
     # PPO / A2C
     rollout_steps: int = 128
-    """Ours: decision steps per on-policy rollout (MAPPO, MAA2C) [steps]."""
+    """Ours: decision steps per on-policy rollout (MAPPO) [steps]."""
+    a2c_rollout_steps: int = 16
+    """Ours: decision steps per MAA2C rollout, i.e. its n-step horizon (Mnih 2016 bootstrap after
+    t_max = 5 or 20 steps and update at once; one update per 128 steps gave MAA2C 1/16 of MAPPO's
+    updates, docs/decisions/learning.md) [steps]."""
     gae_lambda: float = 0.95
     """Ours: GAE λ (MAPPO, MAA2C) [-]."""
     ppo_clip: float = 0.2
@@ -97,6 +101,7 @@ class LearnerConfig:
             "exploration_noise": self.exploration_noise >= 0.0,
             "gumbel_temperature": self.gumbel_temperature > 0.0,
             "rollout_steps": self.rollout_steps >= 1,
+            "a2c_rollout_steps": self.a2c_rollout_steps >= 1,
             "gae_lambda": 0.0 <= self.gae_lambda <= 1.0,
             "ppo_clip": self.ppo_clip > 0.0,
             "ppo_epochs": self.ppo_epochs >= 1,

@@ -23,11 +23,16 @@ class Learner:
 
     Schedule: off-policy learners collect `warmup_steps` decision steps, then earn
     `updates_per_step` updates per step (`ready()` says when one is due); on-policy ones
-    update once per `rollout_steps` steps.
+    update once per `rollout_length` steps.
     """
 
     algorithm = ""
     off_policy = True
+
+    @property
+    def rollout_length(self) -> int:
+        """Decision steps per on-policy rollout [steps]."""
+        return self.config.rollout_steps
 
     def __init__(self, layout: ObservationLayout, config: LearnerConfig, seed: int):
         self.layout, self.config, self.seed = layout, config, int(seed)
@@ -40,7 +45,7 @@ class Learner:
         if self.off_policy:
             self.buffer = ReplayBuffer(config.replay_capacity, layout.dim, config.max_neighbours)
         else:
-            self.buffer = RolloutStore(config.rollout_steps * ROLLOUT_AGENTS, layout.dim, config.max_neighbours)
+            self.buffer = RolloutStore(self.rollout_length * ROLLOUT_AGENTS, layout.dim, config.max_neighbours)
         self.env_steps = 0  # decision steps stored
         self.updates = 0  # gradient updates (off-policy) or rollouts trained (on-policy)
         self._budget = 0.0  # updates earned and not yet made (off-policy)
@@ -107,7 +112,7 @@ class Learner:
         """Whether an update is due now (call `update()` while it is)."""
         if self.off_policy:
             return self._budget >= 1.0 and self.buffer.total >= self.config.batch_size
-        return self._rollout_steps >= self.config.rollout_steps and self.buffer.total > self.buffer.since
+        return self._rollout_steps >= self.rollout_length and self.buffer.total > self.buffer.since
 
     def update(self) -> dict[str, float]:
         """One gradient update (off-policy) or one rollout's updates (on-policy); returns losses etc."""

@@ -1,7 +1,7 @@
 """MAA2C: synchronous advantage actor-critic (Mnih et al. 2016), parameters shared across CAVs,
-centralized V critic. One gradient step per rollout on the whole rollout; the advantages are
-bootstrapped n-step returns along each agent's chain (GAE with λ = 1, which is Mnih 2016's
-n-step estimate truncated at the rollout's end)."""
+centralized V critic. One gradient step per rollout of `a2c_rollout_steps` decision steps (16,
+for all CAVs at once); the advantages are bootstrapped n-step returns along each agent's chain
+(GAE with λ = 1, which is Mnih 2016's n-step estimate truncated at the rollout's end)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,10 @@ from trustmarl_cli.learn.replay import RolloutStore
 class MAA2C(OnPolicyLearner):
     algorithm = "maa2c"
     gae_lambda = 1.0
+
+    @property
+    def rollout_length(self) -> int:
+        return self.config.a2c_rollout_steps
 
     def update_on(self, store: RolloutStore) -> dict[str, float]:
         cfg = self.config
