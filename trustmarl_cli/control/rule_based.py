@@ -15,7 +15,11 @@ The rules, as implemented (docs/decisions.md, 'Rule-based baseline'):
 5. A ramp CAV on the acceleration lane merges as soon as its predecessor is
    no longer behind it on the mainline and the merge is safe for the new
    follower (MOBIL's safety criterion, Eq 4).
-6. Outside the zone a CAV drives as the nominal human model: IDM and MOBIL.
+6. A missed slot is given up: a predecessor behind the CAV in its own lane, or
+   more than MISSED_SLOT_M behind it in the other merging lane, can no longer
+   take the place ahead of it; the CAV then neither brakes for it nor (on the
+   acceleration lane) waits for it, and merges by gap acceptance alone.
+7. Outside the zone a CAV drives as the nominal human model: IDM and MOBIL.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
+    ENCOUNTER_BEHIND_M,
     LEFT,
     RIGHT_LANE,
     lane_change_allowed,
@@ -37,6 +42,10 @@ CONTROL_ZONE_M = 300.0  # length of the control zone upstream of the acceleratio
 # At most b (Table 2), what SUMO's followers assume a leader may brake: a 1 s command of 3 m/s^2
 # gave 17 rear-end collisions in a 5 h episode at 900 veh/h and 100 % CAVs.
 MAX_COOPERATIVE_DECEL = idm.COMFORT_DECEL  # strongest braking a CAV accepts to open a gap [m/s^2]
+# A predecessor farther behind than this has missed its slot. It is the reach of the most cooperative
+# human driver (a merger up to 10 m behind still competes for its gap); letting a vehicle that far behind
+# pass at equal speeds takes about 5 s at b and 7 m/s of speed (10 m + length + s0 of relative travel).
+MISSED_SLOT_M = ENCOUNTER_BEHIND_M  # farthest a sequence predecessor may be behind and keep its slot [m]
 NEVER = np.inf  # zone-entry time of a vehicle not (yet) in the zone [s]
 
 
@@ -59,6 +68,19 @@ def sequence_predecessor(entry_time: np.ndarray, x: np.ndarray, member: np.ndarr
     order = who[np.lexsort((-x[who], entry_time[who]))]
     predecessor[order[1:]] = order[:-1]
     return predecessor
+
+
+def slot_missed(lane: np.ndarray, x: np.ndarray, predecessor: np.ndarray) -> np.ndarray:
+    """Has each vehicle's predecessor missed the slot ahead of it (False where there is no predecessor)?
+
+    Behind in the same lane it can never pass; more than MISSED_SLOT_M behind (front bumpers) in the
+    other merging lane the vehicle could only let it in by braking far below the traffic around it.
+    Holding such a slot is what jams the merge near capacity (docs/decisions.md, 'Rule-based baseline').
+    """
+    p = np.maximum(predecessor, 0)
+    behind = x[p] - x  # < 0: the predecessor is behind [m]
+    same_lane = lane[p] == lane
+    return (predecessor >= 0) & (((behind < 0) & same_lane) | (behind < -MISSED_SLOT_M))
 
 
 class RuleBasedController:
@@ -88,7 +110,7 @@ class RuleBasedController:
         entry = self._zone_entry_times(state, zone)
         pred = sequence_predecessor(entry, road.x, zone)
 
-        has_pred = pred >= 0
+        has_pred = (pred >= 0) & ~slot_missed(road.lane, road.x, pred)
         p = np.maximum(pred, 0)
         virtual_gap = np.maximum(road.x[p] - road.length[p] - road.x, idm.MIN_SPACING)
         virtual_accel = idm.idm_acceleration(
