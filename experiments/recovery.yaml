@@ -3,7 +3,8 @@
 # (the paper's longest reading is "> 1,000 s"); 10 seeds.
 # Three demands (measured: docs/decisions/scenario.md, "Recovery at near capacity"): the paper's 900 veh/h,
 # where traffic flows freely and a 5-minute window's Poisson noise (about +-11 %) is the only "drop";
-# 2,400 veh/h, at the capacity of the merge under the two non-learning methods with 70 % CAVs; and
+# 2,400 veh/h, near the capacity of the merge under trust-sensitive-hv with 70 % CAVs (and under rule-based
+# before its missed-slot fix; it now carries what human drivers carry); and
 # 3,000 veh/h, just past its capacity with human drivers (about 2,750 veh/h), where a method whose CAVs
 # carry more than humans would lose throughput when the CAV share drops.
 # registered. Reduced variant: recovery-ci.yaml.
