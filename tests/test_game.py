@@ -180,7 +180,9 @@ def test_cooperative_payoffs_exclude_infeasible_lane_change_of_follower():
 
 
 def test_trust_in_a_human_follower_flips_the_merge():
-    sit = situation(2, rear_gap_m=45.0)
+    # 150 m before the lane end, where keeping the lane already means braking for it (IDM towards the end;
+    # at 250 m the keep plan no longer brakes, so the as-printed reading keeps there whatever the trust)
+    sit = situation(2, rear_gap_m=45.0, distance_to_lane_end_m=150.0)
     for reading in ("as_printed", "expected"):
         d = solve_lane_change_games(sit, np.array([0.0, 1.0]), np.array([False, False]),
                                     params=GameParams(noncoop_payoff=reading))

@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from trustmarl_cli.game.params import GameParams
+from trustmarl_cli.traffic import idm
 
 EGO_CHANGE, EGO_KEEP = 0, 1  # Table 1 columns
 ACCELERATE, KEEP, DECELERATE, CHANGE_LANE = 0, 1, 2, 3  # Table 1 rows
@@ -118,14 +119,17 @@ def planned_follower_accel(sit: LaneChangeSituation, params: GameParams) -> np.n
 def planned_ego_accel(sit: LaneChangeSituation, params: GameParams, v_target_lane, v_current_lane):
     """(N,) ego acceleration when changing and when keeping: towards the lane's speed within H.
 
-    When keeping a lane that ends, the ego must also be able to stop before its end [m/s^2].
+    When keeping a lane that ends, the end acts as a standing obstacle (nominal IDM, as in the human
+    model, Kesting et al. [48]): the ego brakes for it as it nears, but a standing ego far from it may
+    still move up. (Braking to stop exactly at the end pinned a standing ego at 0 m/s^2 wherever it
+    stood: docs/decisions/trust_game.md, 'A standing merger keeps moving up'.) [m/s^2]
     """
     v_e, h = sit.ego_speed_mps, params.horizon_s
     change = np.clip((v_target_lane - v_e) / h, -params.decel_mps2, params.accel_mps2)
     keep = np.clip((v_current_lane - v_e) / h, -params.decel_mps2, params.accel_mps2)
-    room = np.maximum(sit.distance_to_lane_end_m - params.min_gap_m, 0.1)
-    stop = np.minimum(v_e**2 / (2.0 * room), params.emergency_decel_mps2)
-    keep = np.where(sit.mandatory, np.minimum(keep, -stop), keep)
+    lane_end = idm.idm_acceleration(v_e, sit.distance_to_lane_end_m, 0.0, desired_speed=params.v_desired_mps,
+                                    max_accel=params.accel_mps2, min_gap=params.min_gap_m)
+    keep = np.where(sit.mandatory, np.minimum(keep, np.maximum(lane_end, -params.emergency_decel_mps2)), keep)
     return _hold_speed_nonnegative(change, v_e, h), _hold_speed_nonnegative(keep, v_e, h)
 
 
