@@ -90,8 +90,7 @@ class PolicyRunner:
         now[slots] = True
         departed = self._present & ~now
         if departed.any():
-            self.h[departed] = 0.0
-            self.c[departed] = 0.0
+            self.forget(np.flatnonzero(departed))
         self._present = now
         h, c = self._cell(np.asarray(obs, dtype=np.float32), self.h[slots], self.c[slots])
         self.h[slots], self.c[slots] = h, c

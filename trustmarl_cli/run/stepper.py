@@ -341,26 +341,23 @@ class EpisodeStepper:
             accel[cav_index] = actions.accel
             self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
         self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
-        ids, code = pending.ids, pending.code
-        changing = np.flatnonzero(lateral != 0)
-        if changing.size:
-            self.session.change_lanes([ids[k] for k in changing], self.lanes.index[code[changing]] + lateral[changing],
-                                      pending.hold_s)
-        sent = np.flatnonzero(~np.isnan(accel))
-        if sent.size:
-            self.session.set_accelerations([ids[k] for k in sent], accel[sent], pending.hold_s)
+        self._command(pending, np.arange(lateral.size), lateral, accel)
 
     def _apply_between(self, pending: _Decision, cav_index: np.ndarray, actions: Actions | None) -> None:
         """A controller step between human-model steps: only the CAVs are commanded."""
         if actions is None or not cav_index.size:
             return
         self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
+        self._command(pending, cav_index, np.asarray(actions.lateral), np.asarray(actions.accel, dtype=float))
+
+    def _command(self, pending: _Decision, rows: np.ndarray, lateral: np.ndarray, accel: np.ndarray) -> None:
+        """Send the lane changes (lateral != 0) and accelerations (not NaN) of the vehicles at `rows`."""
         ids, code = pending.ids, pending.code
-        lateral = np.asarray(actions.lateral)
-        changing = cav_index[lateral != 0]
-        if changing.size:
-            self.session.change_lanes([ids[k] for k in changing],
-                                      self.lanes.index[code[changing]] + lateral[lateral != 0], pending.hold_s)
-        accel = np.asarray(actions.accel, dtype=float)
+        changing = lateral != 0
+        if changing.any():
+            who = rows[changing]
+            self.session.change_lanes([ids[k] for k in who], self.lanes.index[code[who]] + lateral[changing],
+                                      pending.hold_s)
         sent = ~np.isnan(accel)
-        self.session.set_accelerations([ids[k] for k in cav_index[sent]], accel[sent], pending.hold_s)
+        if sent.any():
+            self.session.set_accelerations([ids[k] for k in rows[sent]], accel[sent], pending.hold_s)
