@@ -95,6 +95,12 @@ class SumoSession:
         for veh_id, lane_index in zip(ids, lane_indices):
             change(veh_id, int(lane_index), duration_s)
 
+    def release_speeds(self, ids: Sequence[str]) -> None:
+        """Hand the speed of these vehicles back to SUMO's own car following (setSpeed -1)."""
+        set_speed = self._sumo.vehicle.setSpeed
+        for veh_id in ids:
+            set_speed(veh_id, -1.0)
+
     def set_accelerations(self, ids: Sequence[str], accelerations: np.ndarray, duration_s: float) -> None:
         """Hold each acceleration for `duration_s`; SUMO's safe speed still bounds it."""
         set_accel = self._sumo.vehicle.setAcceleration
