@@ -62,12 +62,13 @@ class GameSetup:
     scan_range_m: float
     control_zone_m: float = CONTROL_ZONE_M
     max_decel_mps2: float = CAV_MAX_DECEL
+    lane_end_gap_acceptance: bool = False  # `at_lane_end` egos fall back to gap acceptance (trust_game.md §10)
 
     @staticmethod
     def for_scenario(scenario: ScenarioSpec) -> GameSetup:
         params = replace(GameParams(), accepted_time_gap_s=scenario.pet_conflict_s, min_ttc_s=scenario.ttc_conflict_s,
                          decel_mps2=CAV_MAX_DECEL, lookahead_m=scenario.cav_scan_range_m)
-        return GameSetup(params, scenario.cav_scan_range_m)
+        return GameSetup(params, scenario.cav_scan_range_m, lane_end_gap_acceptance=scenario.lane_end_gap_acceptance)
 
 
 @dataclass(frozen=True)
@@ -172,6 +173,13 @@ def change_is_safe(state: TrafficState, games: LaneChangeGames, decision: GameDe
     return margins_hold & keeps_gaps(road, ego, target)
 
 
+def at_lane_end(games: LaneChangeGames) -> np.ndarray:
+    """Mergers within s0 (Table 2) of the end of the acceleration lane: as close as IDM lets a driver get
+    to the lane end as a standing obstacle, and where SUMO stops a merger that found no gap."""
+    sit = games.situation
+    return sit.mandatory & games.can_change_now & (sit.distance_to_lane_end_m <= idm.MIN_GAP)
+
+
 def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,
                         accel: np.ndarray, lateral: np.ndarray) -> None:
     """Egos change where the game says so and the margins hold; each ego's planned acceleration is sent.
@@ -179,14 +187,24 @@ def apply_ego_decisions(state: TrafficState, games: LaneChangeGames, decision: G
     An ego that changes (or, upstream, aims for the gap) drives the game's change plan; one that keeps
     its lane drives the keep plan. Either is sent only where it brakes more than SUMO's IDM would,
     capped at the CAV braking limit; elsewhere SUMO's IDM stays in charge (NaN).
+
+    A merger standing at the lane end (`at_lane_end`) whose game refused the gap merges anyway where
+    gap acceptance alone allows it (`keeps_gaps`: s0 both ways and MOBIL's safety criterion, Eq 4), as
+    every human driver and `rule-based` do there, when `setup.lane_end_gap_acceptance` is on (off by
+    default); it then drives with SUMO's IDM (docs/decisions/trust_game.md, section 10).
     """
     a_change, a_keep = decision.outcomes.planned_change_mps2, decision.outcomes.planned_keep_mps2
     safe = change_is_safe(state, games, decision)
     go = decision.ego_changes & safe & games.can_change_now
-    lateral[games.ego] = np.where(go, games.direction, 0)
+    fallback = np.zeros(go.size, dtype=bool)
+    if setup.lane_end_gap_acceptance:
+        fallback = at_lane_end(games) & ~go
+        if fallback.any():
+            fallback &= keeps_gaps(state.road, games.ego, games.target)
+    lateral[games.ego] = np.where(go | fallback, games.direction, 0)
     aims = decision.ego_changes & (go | ~games.can_change_now)
     planned = np.maximum(np.where(aims, a_change, a_keep), -setup.max_decel_mps2)
-    binding = planned < state.human.car_following_accel[games.ego]
+    binding = (planned < state.human.car_following_accel[games.ego]) & ~fallback
     e = games.ego[binding]
     accel[e] = np.fmin(accel[e], planned[binding])
 

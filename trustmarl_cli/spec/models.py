@@ -316,6 +316,11 @@ class ScenarioSpec(_Frozen):
     ttc_conflict_s: float = Field(1.5, gt=0.0, le=10.0, description="TTC below this is a conflict [s]")
     pet_conflict_s: float = Field(1.0, gt=0.0, le=10.0, description="PET below this is a conflict [s]")
     cav_scan_range_m: float = Field(100.0, gt=0.0, le=1_000.0, description="CAV communication range d_s [m]")
+    lane_end_gap_acceptance: bool = Field(
+        False, description="true: a CAV merger standing at the lane end whose game refuses every gap merges by "
+        "gap acceptance alone (MOBIL's safety criterion, Eq 4), as human drivers and rule-based do; false: it "
+        "waits for a game-approved gap (docs/decisions/trust_game.md, section 10)",
+    )
     trust: TrustSpec = Field(default_factory=TrustSpec)
     policy_decision_interval_s: float = Field(
         0.1, gt=0.0, le=5.0,
@@ -348,6 +353,8 @@ class ScenarioSpec(_Frozen):
                 data.pop("demand_profile", None)
             if not self.penetration_schedule:
                 data.pop("penetration_schedule", None)
+            if not self.lane_end_gap_acceptance:
+                data.pop("lane_end_gap_acceptance", None)
         return data
 
     @model_validator(mode="after")
