@@ -1,0 +1,91 @@
+"""Measurement (not a speed benchmark): trust towards each driving style, split by the δ role that judged it.
+
+Runs every job of the given matrices with `run_episode` and records each δ observation of the
+collection window (role, the trusted vehicle's true style, δ, T_ij right after the update) where the
+`trust` table gets it (`TrustTotals.add_observations`), so the "all roles" rows equal what
+`trustmarl report` reads from that table. Per style and role it prints the number of observations,
+the share with δ = 1 and the mean over seeds of the per-seed mean trust with its 90 % confidence
+interval (t, seeds as samples), the statistic of issue 7's single-style acceptance.
+
+    .venv/bin/python bench/trust_roles.py experiments/trust-single-{cooperative,normal,aggressive}.yaml
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from trustmarl_cli import __version__
+from trustmarl_cli.control.registry import available_methods
+from trustmarl_cli.metrics import trust_totals
+from trustmarl_cli.plan.jobs import expand_matrix
+from trustmarl_cli.report.stats import ci_half_width
+from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.spec.load import load_matrix
+from trustmarl_cli.traffic.drivers import STYLES
+
+ALL_ROLES = "all roles"
+
+
+def observations_of(job: JobSpec) -> np.ndarray:
+    """[n, 4] rows (role, style, δ, trust) of one episode's δ observations in the collection window."""
+    from trustmarl_cli.run.episode import run_episode
+
+    scenario, rows = job.scenario, []
+    original = trust_totals.TrustTotals.add_observations
+
+    def recording(self, time_s, group, role, delta, trust):
+        if scenario.warmup_s <= time_s < scenario.end_of_collection_s and delta.size:
+            rows.append(np.stack([role, group, delta, trust], axis=1).astype(float))
+        return original(self, time_s, group, role, delta, trust)
+
+    trust_totals.TrustTotals.add_observations = recording
+    try:
+        run_episode(job)
+    finally:
+        trust_totals.TrustTotals.add_observations = original
+    return np.concatenate(rows) if rows else np.zeros((0, 4))
+
+
+def summary_rows(per_job: list[tuple[JobSpec, np.ndarray]]):
+    """Per (style, role): observations, pooled δ = 1 share, mean over seeds of the per-seed mean trust,
+    its CI half-width and the number of seeds that had such an observation."""
+    roles = [*trust_totals.ROLE_NAMES, ALL_ROLES]
+    for s, style in enumerate(STYLES):
+        for r, role in enumerate(roles):
+            n_total, deltas, seed_means = 0, [], []
+            for _, obs in per_job:
+                mine = obs[(obs[:, 1] == s) & ((obs[:, 0] == r) | (role == ALL_ROLES))]
+                if mine.size:
+                    n_total += len(mine)
+                    deltas.append(mine[:, 2])
+                    seed_means.append(float(mine[:, 3].mean()))
+            if not n_total:
+                continue
+            yield style, role, n_total, float(np.concatenate(deltas).mean()), float(np.mean(seed_means)), \
+                ci_half_width(seed_means), len(seed_means)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("matrices", nargs="+", type=Path)
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    args = parser.parse_args()
+    jobs = [job for path in args.matrices
+            for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        per_job = list(zip(jobs, pool.map(observations_of, jobs)))
+    methods = sorted({job.method for job in jobs})
+    print(f"{len(jobs)} episodes, methods {methods}; trust = mean over seeds of each seed's mean T_ij "
+          "right after an observation of that style")
+    print(f"{'style':<12} {'role':<16} {'n obs':>7} {'δ=1 share':>9} {'trust':>6}  90 % CI (seeds)")
+    for style, role, n, share, mean, half, n_seeds in summary_rows(per_job):
+        interval = f"[{mean - half:.3f}, {mean + half:.3f}]" if np.isfinite(half) else "-"
+        print(f"{style:<12} {role:<16} {n:7d} {share:9.3f} {mean:6.3f}  {interval} ({n_seeds})")
+
+
+if __name__ == "__main__":
+    main()
