@@ -120,6 +120,11 @@ class VehicleRecorder:
         self._aligned_prev = accel
         self._aligned_steps += 1
 
+    def last_accelerations(self, slots: np.ndarray) -> np.ndarray:
+        """Each vehicle's last recorded acceleration [m/s^2]; 0 for one without a reading yet."""
+        self._flush()
+        return np.where(self.has_prev[slots], self.prev_accel[slots], 0.0)
+
     def _flush(self) -> None:
         slots = self._aligned_slots
         if slots is None:

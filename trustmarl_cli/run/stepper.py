@@ -34,7 +34,7 @@ from trustmarl_cli.observe.trust_observer import TrustObserver
 from trustmarl_cli.run.fleet import Fleet
 from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
-from trustmarl_cli.sim.session import SumoSession
+from trustmarl_cli.sim.session import INVALID_READING, SumoSession
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import RoadState, human_decisions
 from trustmarl_cli.trust.params import TrustParams
@@ -86,6 +86,17 @@ class EpisodeClock:
             scenario.end_of_collection_s + scenario.max_drain_s, scenario.decision_every_steps,
             scenario.sim_time_budget_s, None if wall_budget_s is None else time.monotonic() + wall_budget_s,
         )
+
+
+def held_accelerations(accel: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """SUMO's readings with each missing one (INVALID_READING: a vehicle in a collision or teleporting)
+    replaced by that vehicle's last reading [m/s^2].
+
+    A missing value is no measurement: holding the last one adds no jerk, where the raw -2^30 m/s^2
+    entered the jerk sums (mean RMS jerk of 10^5-10^7 m/s^3 near capacity), counted as a yield and reached
+    the learned policies' observations (docs/metrics.md, 'Missing acceleration readings').
+    """
+    return np.where(accel <= INVALID_READING, last, accel)
 
 
 @dataclass(frozen=True)
@@ -232,7 +243,9 @@ class EpisodeStepper:
             fleet.remove(arrived)
             self.watch.forget(set(arrived))
             self.observer.departed(fleet.slots_of(arrived))
-        self._accel_now = session.accelerations(fleet.active_ids)
+        self._accel_now = accel = session.accelerations(fleet.active_ids)
+        if accel.size and accel.min() <= INVALID_READING:
+            self._accel_now = held_accelerations(accel, self.recorder.last_accelerations(fleet.active_slots))
         if fleet.active_ids:
             self.recorder.record_accelerations(fleet.active_slots, self._accel_now)
             self.watch.update(session, fleet, self.recorder, time_s)

@@ -19,6 +19,9 @@ from trustmarl_cli.sim.network import sumo_binary
 EXTERNAL_LANE_CHANGES = 512
 # speedMode 31: all safety checks on, so SUMO's IDM bounds commanded accelerations.
 SAFE_SPEED_MODE = 31
+# libsumo's INVALID_DOUBLE_VALUE: what a getter returns where SUMO has no value, e.g. the acceleration of a
+# vehicle in a collision or being teleported. At or below it a reading is no measurement.
+INVALID_READING = -1073741824.0
 
 
 class SumoSession:
