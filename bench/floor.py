@@ -57,7 +57,7 @@ def traffic_seconds(job, level: str) -> float:
         session, fleet, clock = episode.session, episode.fleet, episode.clock
         is_cav = fleet.plan.is_cav
         human_every = clock.human_every
-        reads_every = 1 if level in ("10 Hz I/O", "+policy") else human_every
+        every_step = level in ("10 Hz I/O", "+policy")  # a learned method's reads and commands
         steps = int(round(clock.hard_end_s / clock.step_length_s))
         started = time.perf_counter()
         for step in range(1, steps + 1):
@@ -70,13 +70,13 @@ def traffic_seconds(job, level: str) -> float:
             ids = fleet.active_ids
             if level == "step" or not ids:
                 continue
-            accel_now = session.accelerations(ids)
-            if level == "+jerk" or step % reads_every:
+            session.accelerations(ids)
+            if level == "+jerk" or (not every_step and step % human_every):
                 continue
             session.lanes(ids)
             session.positions(ids)
             session.speeds(ids)
-            if reads_every == human_every:
+            if not every_step:
                 continue
             cav = np.flatnonzero(is_cav[fleet.active_slots])
             if policy is not None and cav.size:
