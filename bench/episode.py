@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from trustmarl_cli import __version__
-from trustmarl_cli.run.episode import plan_job_demand, run_episode
+from trustmarl_cli.episode.loop import plan_job_demand, run_episode
 from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs
 from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_binary
 from trustmarl_cli.spec import JobSpec, ScenarioSpec

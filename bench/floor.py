@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from episode import LEARNED_TARGET_METHODS, bare_sumo_seconds, episode_parser, job_from  # noqa: E402
 
-from trustmarl_cli.run.episode import OpenEpisode, run_episode  # noqa: E402
+from trustmarl_cli.episode.loop import OpenEpisode, run_episode  # noqa: E402
 from trustmarl_cli.sim.network import build_network  # noqa: E402
 
 LEVELS = ("step", "+jerk", "+1 Hz state", "10 Hz I/O", "+policy")

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from trustmarl_cli import __version__
-from trustmarl_cli.run.executor import QUIET_WORKER_CONFIG, run_jobs
+from trustmarl_cli.run.executor import QUIET_WORKER_CONFIG, RunOptions, run_jobs
 from trustmarl_cli.sim.network import build_network
 from trustmarl_cli.spec.models import GeometrySpec, JobSpec, ScenarioSpec
 
@@ -42,7 +42,7 @@ def tiny_jobs(n: int, duration_s: float) -> list[JobSpec]:
 
 def timed(label: str, root: Path, jobs: list[JobSpec], **kwargs) -> float:
     started = time.perf_counter()
-    summary = run_jobs(jobs, root / label, **kwargs)
+    summary = run_jobs(jobs, root / label, options=RunOptions(**kwargs))
     elapsed = time.perf_counter() - started
     if summary.failed or summary.done != len(jobs):
         raise SystemExit(f"{label}: {summary.failed} failed: {[o.error for o in summary.failures]}")

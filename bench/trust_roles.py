@@ -32,7 +32,7 @@ ALL_ROLES = "all roles"
 
 def observations_of(job: JobSpec) -> np.ndarray:
     """[n, 4] rows (role, style, δ, trust) of one episode's δ observations in the collection window."""
-    from trustmarl_cli.run.episode import run_episode
+    from trustmarl_cli.episode.loop import run_episode
 
     scenario, rows = job.scenario, []
     original = trust_totals.TrustTotals.add_observations

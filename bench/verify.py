@@ -35,7 +35,7 @@ from trustmarl_cli import __version__
 from trustmarl_cli.control import available_methods
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import store
-from trustmarl_cli.run.episode import run_episode
+from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.run.executor import job_status
 from trustmarl_cli.run.verify import verify_folder
 from trustmarl_cli.spec.load import load_matrix

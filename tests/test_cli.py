@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from trustmarl_cli import control
 from trustmarl_cli.cli import app
-from trustmarl_cli.run import executor, store
+from trustmarl_cli.run import executor, pools, store
 
 MATRIX = """\
 name: tiny
@@ -108,7 +108,7 @@ def test_job_timeout_reaches_the_episode(workdir, monkeypatch):
 
 def test_an_unknown_scheduler_is_a_one_line_error(workdir, monkeypatch):
     monkeypatch.setenv("TRUSTMARL_SCHEDULER", "tcp://127.0.0.1:9")
-    monkeypatch.setattr(executor, "CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(pools, "CONNECT_TIMEOUT_S", 1.0)
     result = CliRunner().invoke(app, ["run", "matrix.yaml"])
     assert result.exit_code == executor.SchedulerError.exit_code
     assert "tcp://127.0.0.1:9: cannot connect to the Dask scheduler" in result.stderr

@@ -10,7 +10,7 @@ from trustmarl_cli import control
 from trustmarl_cli.cli import app
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import executor, store
-from trustmarl_cli.run.executor import run_jobs
+from trustmarl_cli.run.executor import EpisodeJobs, RunOptions, run_jobs
 
 
 def _jobs(seeds=(0, 1), densities=(300, 600)):
@@ -20,20 +20,20 @@ def _jobs(seeds=(0, 1), densities=(300, 600)):
 
 def test_jobs_run_on_the_cluster_and_a_rerun_skips_them(tmp_path, dask_cluster):
     jobs = _jobs()
-    summary = run_jobs(jobs, tmp_path, 1, episode_fn=fakes.ok_episode, backend="dask",
-                       scheduler=dask_cluster.scheduler_address)
+    summary = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.ok_episode),
+                       RunOptions(backend="dask", scheduler=dask_cluster.scheduler_address))
     assert (summary.total, summary.done, summary.failed) == (len(jobs), len(jobs), 0)
     assert all(store.is_complete(tmp_path, job) for job in jobs)
-    again = run_jobs(jobs, tmp_path, 1, episode_fn=fakes.must_not_run, backend="dask",
-                     scheduler=dask_cluster.scheduler_address)
+    again = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.must_not_run),
+                     RunOptions(backend="dask", scheduler=dask_cluster.scheduler_address))
     assert (again.done, again.skipped) == (0, len(jobs))
 
 
 def test_a_killed_worker_fails_only_its_job(tmp_path, dask_cluster):
     jobs = [fakes.make_job(seed=seed) for seed in (0, fakes.FAILING_SEED, 2, 3, 4)]
     killer = {job.job_id for job in jobs if job.seed == fakes.FAILING_SEED}
-    summary = run_jobs(jobs, tmp_path, 1, episode_fn=fakes.killer_episode, backend="dask",
-                       scheduler=dask_cluster.scheduler_address)
+    summary = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.killer_episode),
+                       RunOptions(backend="dask", scheduler=dask_cluster.scheduler_address))
     assert {o.job_id for o in summary.failures} == killer
     assert summary.done == len(jobs) - len(killer)
     assert all(executor.WORKER_DIED in o.error and "KilledWorker" in o.error for o in summary.failures)
@@ -45,8 +45,8 @@ def test_a_killed_worker_fails_only_its_job(tmp_path, dask_cluster):
 
 def test_retries_cover_failures_and_dead_workers(tmp_path, dask_cluster):
     jobs = _jobs(seeds=(10, 11), densities=(900,))
-    summary = run_jobs(jobs, tmp_path, 1, episode_fn=fakes.fails_once_episode, backend="dask",
-                       scheduler=dask_cluster.scheduler_address, retries=1)
+    summary = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.fails_once_episode),
+                       RunOptions(backend="dask", scheduler=dask_cluster.scheduler_address, retries=1))
     assert (summary.done, summary.failed, summary.retried) == (len(jobs), 0, len(jobs))
     assert store.read_failures(tmp_path) == []
 

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.metrics.schema import REQUIRED_TABLES
 from trustmarl_cli.run import store
-from trustmarl_cli.run.executor import execute_job, run_jobs
+from trustmarl_cli.run.executor import RunOptions, execute_job, run_jobs
 from trustmarl_cli.spec.models import GeometrySpec, JobSpec, ScenarioSpec
 
 NONDETERMINISTIC = ("wall_time_s",)
@@ -44,8 +44,8 @@ def test_same_job_same_content_on_every_worker(tmp_path, dask_cluster):
     job = tiny_job()
     assert execute_job(job, tmp_path / "here-1").ok
     assert execute_job(job, tmp_path / "here-2").ok
-    loky = run_jobs([job], tmp_path / "loky", n_workers=1)
-    dask = run_jobs([job], tmp_path / "dask", 1, backend="dask", scheduler=dask_cluster.scheduler_address)
+    loky = run_jobs([job], tmp_path / "loky")
+    dask = run_jobs([job], tmp_path / "dask", options=RunOptions(backend="dask", scheduler=dask_cluster.scheduler_address))
     assert loky.done == dask.done == 1, (loky.failures, dask.failures)
 
     hashes = {name: content_hash(tmp_path / name, job) for name in ("here-1", "here-2", "loky", "dask")}

@@ -4,7 +4,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from trustmarl_cli.run.episode import run_episode
+from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.spec import DriverPopulationSpec, GeometrySpec, JobSpec, ScenarioSpec
 
 TINY = GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300)

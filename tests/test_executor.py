@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.plan import expand_matrix
 from trustmarl_cli.run import store
-from trustmarl_cli.run.executor import execute_job, run_jobs
+from trustmarl_cli.run.executor import EpisodeJobs, RunHooks, RunOptions, execute_job, run_jobs
 
 
 def _jobs():
@@ -20,20 +20,20 @@ def _jobs():
 def test_rerun_skips_finished_jobs(tmp_path):
     jobs = _jobs()
     seen = []
-    first = run_jobs(jobs, tmp_path, n_workers=2, on_outcome=seen.append, episode_fn=fakes.ok_episode)
+    first = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.ok_episode), RunOptions(n_workers=2), RunHooks(on_outcome=seen.append))
     assert (first.total, first.done, first.skipped, first.failed) == (len(jobs), len(jobs), 0, 0)
     assert sorted(o.job_id for o in seen) == sorted(j.job_id for j in jobs)
     assert all(store.is_complete(tmp_path, job) for job in jobs)
     assert all(store.job_spec_path(tmp_path, job.job_id).is_file() for job in jobs)
 
-    second = run_jobs(jobs, tmp_path, n_workers=2, episode_fn=fakes.must_not_run)
+    second = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.must_not_run), RunOptions(n_workers=2))
     assert (second.done, second.skipped, second.failed) == (0, len(jobs), 0)
 
 
 def test_a_failing_job_leaves_the_others_complete(tmp_path):
     jobs = _jobs()
     failing = {job.job_id for job in jobs if job.seed == fakes.FAILING_SEED}
-    summary = run_jobs(jobs, tmp_path, n_workers=2, episode_fn=fakes.flaky_episode)
+    summary = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.flaky_episode), RunOptions(n_workers=2))
 
     assert (summary.done, summary.failed) == (len(jobs) - len(failing), len(failing))
     assert {o.job_id for o in summary.failures} == failing
@@ -49,14 +49,14 @@ def test_a_failing_job_leaves_the_others_complete(tmp_path):
 
     # The failures are re-run from their saved specs; success clears the records.
     retry = [store.read_job_spec(store.job_spec_path(tmp_path, job_id)) for job_id in sorted(failing)]
-    again = run_jobs(retry, tmp_path, n_workers=2, episode_fn=fakes.ok_episode)
+    again = run_jobs(retry, tmp_path, EpisodeJobs(fakes.ok_episode), RunOptions(n_workers=2))
     assert (again.done, again.failed) == (len(failing), 0)
     assert store.read_failures(tmp_path) == []
 
 
 def test_execute_job_returns_plain_picklable_data(tmp_path):
     job = fakes.make_job(seed=fakes.FAILING_SEED)
-    outcome = execute_job(job, tmp_path, episode_fn=fakes.flaky_episode)
+    outcome = execute_job(job, tmp_path, EpisodeJobs(fakes.flaky_episode))
     assert pickle.loads(pickle.dumps(outcome)) == outcome
     assert (outcome.ok, outcome.skipped) == (False, False)
     assert isinstance(outcome.error, str) and isinstance(outcome.traceback, str)
@@ -69,7 +69,7 @@ def test_an_episode_off_the_schema_is_a_recorded_failure(tmp_path):
         return tables
 
     job = fakes.make_job()
-    outcome = execute_job(job, tmp_path, episode_fn=bad_episode)
+    outcome = execute_job(job, tmp_path, EpisodeJobs(bad_episode))
     assert not outcome.ok and "partition keys" in outcome.error
     assert store.failure_path(tmp_path, job.job_id).is_file()
     assert not list(tmp_path.rglob("*.parquet"))
@@ -77,7 +77,7 @@ def test_an_episode_off_the_schema_is_a_recorded_failure(tmp_path):
 
 def test_execute_job_writes_readable_tables(tmp_path):
     job = fakes.make_job()
-    outcome = execute_job(job, tmp_path, episode_fn=fakes.ok_episode)
+    outcome = execute_job(job, tmp_path, EpisodeJobs(fakes.ok_episode))
     assert outcome.ok and not outcome.skipped and outcome.wall_time_s >= 0
     assert pq.read_table(store.table_path(tmp_path, "vehicles", job)).num_rows == 3
-    assert execute_job(job, tmp_path, episode_fn=fakes.must_not_run).skipped
+    assert execute_job(job, tmp_path, EpisodeJobs(fakes.must_not_run)).skipped

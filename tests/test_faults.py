@@ -14,7 +14,7 @@ import pytest
 
 from trustmarl_cli.metrics.schema import REQUIRED_TABLES
 from trustmarl_cli.run import executor, store
-from trustmarl_cli.run.executor import run_jobs
+from trustmarl_cli.run.executor import EpisodeJobs, RunOptions, run_jobs
 
 TESTS = Path(__file__).parent
 
@@ -26,7 +26,7 @@ def _jobs(seeds=(0, 1, 2, 3)):
 @pytest.mark.parametrize("episode", [fakes.killer_episode, fakes.segfault_episode], ids=["sigkill", "segfault"])
 def test_a_dead_worker_fails_only_its_job(tmp_path, episode):
     jobs = _jobs()
-    summary = run_jobs(jobs, tmp_path, n_workers=2, episode_fn=episode)
+    summary = run_jobs(jobs, tmp_path, EpisodeJobs(episode), RunOptions(n_workers=2))
     killer = [job for job in jobs if job.seed == fakes.FAILING_SEED]
     assert (summary.total, summary.done, summary.failed) == (len(jobs), len(jobs) - 1, 1)
     (failure,) = summary.failures
@@ -41,7 +41,7 @@ def test_a_dead_worker_fails_only_its_job(tmp_path, episode):
 def test_retries_rerun_a_job_whose_worker_died(tmp_path, monkeypatch):
     monkeypatch.setenv(fakes.STATE_ENV, str(tmp_path / "state"))
     jobs = _jobs()
-    summary = run_jobs(jobs, tmp_path / "out", n_workers=2, episode_fn=fakes.dies_once_episode, retries=1)
+    summary = run_jobs(jobs, tmp_path / "out", EpisodeJobs(fakes.dies_once_episode), RunOptions(n_workers=2, retries=1))
     assert (summary.done, summary.failed, summary.retried) == (len(jobs), 0, 1)
     assert store.read_failures(tmp_path / "out") == []
 

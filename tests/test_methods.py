@@ -6,7 +6,7 @@ import pytest
 from test_episode import _job
 
 from trustmarl_cli.control import available_methods
-from trustmarl_cli.run.episode import run_episode
+from trustmarl_cli.episode.loop import run_episode
 
 GAME_METHODS = ("game-theory", "trust-sensitive-hv")
 

@@ -14,7 +14,7 @@ from test_episode import _job
 
 from trustmarl_cli.control.base import TrafficState
 from trustmarl_cli.control.rule_based import MISSED_SLOT_M, RuleBasedController, slot_missed
-from trustmarl_cli.run.episode import run_episode
+from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import LEFT, DriverParams, RoadState, human_decisions
 from trustmarl_cli.trust.params import TrustParams

@@ -16,7 +16,7 @@ import pytest
 
 from trustmarl_cli.errors import SpecError
 from trustmarl_cli.run import store
-from trustmarl_cli.run.episode import plan_job_demand
+from trustmarl_cli.episode.loop import plan_job_demand
 from trustmarl_cli.run.executor import execute_job
 from trustmarl_cli.spec import load_matrix
 from trustmarl_cli.spec.models import DemandProfileSpec, GeometrySpec, JobSpec, ScenarioSpec

@@ -1,4 +1,4 @@
-"""The episode stepper seam (run/stepper.py) on a short real SUMO episode."""
+"""The episode stepper seam (episode/stepper.py) on a short real SUMO episode."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from test_episode import _job
 
-import trustmarl_cli.run.episode as episode_module
+import trustmarl_cli.episode.loop as episode_module
 from trustmarl_cli.control.base import Actions
 from trustmarl_cli.errors import SpecError
-from trustmarl_cli.run.stepper import EpisodeClock, EpisodeStepper
+from trustmarl_cli.episode.stepper import EpisodeClock, EpisodeStepper
 
 
 class TenHertz:

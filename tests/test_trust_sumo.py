@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from test_episode import _job, _single_style
 
-import trustmarl_cli.run.episode as episode_module
+import trustmarl_cli.episode.loop as episode_module
 from trustmarl_cli.metrics.schema import TRUST_SCHEMA
 from trustmarl_cli.metrics.trust_totals import ROLE_NAMES
-from trustmarl_cli.observe.trust_observer import ROLES
-from trustmarl_cli.run.episode import run_episode
-from trustmarl_cli.run.stepper import EpisodeStepper
+from trustmarl_cli.episode.trust_observer import ROLES
+from trustmarl_cli.episode.loop import run_episode
+from trustmarl_cli.episode.stepper import EpisodeStepper
 
 STYLE_CODE = {"cooperative": 0, "normal": 1, "aggressive": 2}
 TAU = 0.4

@@ -21,7 +21,8 @@ from rich.table import Table
 from trustmarl_cli.errors import ResultsError, TrustmarlError
 
 if TYPE_CHECKING:
-    from trustmarl_cli.run.executor import EpisodeFn, JobStatus, RunSummary
+    from trustmarl_cli.run.executor import JobStatus, RunSummary
+    from trustmarl_cli.run.job import EpisodeFn
     from trustmarl_cli.run.verify import FolderCheck
     from trustmarl_cli.spec.models import JobSpec
 
@@ -239,7 +240,7 @@ def _run_with_progress(
     scheduler: str | None, retries: int, job_timeout: float | None, episode_fn: EpisodeFn | None,
 ) -> RunSummary:
     """Run the jobs under a progress bar of episodes done / total, time left and failures."""
-    from trustmarl_cli.run.executor import JobOutcome, RunPlan, run_jobs
+    from trustmarl_cli.run.executor import EpisodeJobs, JobOutcome, RunHooks, RunOptions, RunPlan, run_jobs
 
     failed = 0
     with Progress(
@@ -268,9 +269,10 @@ def _run_with_progress(
             progress.console.print(f"[yellow]notice:[/yellow] {escape(message)}", highlight=False, soft_wrap=True)
 
         summary = run_jobs(
-            job_list, out_dir, n_workers, on_outcome=on_outcome, episode_fn=episode_fn,
-            backend="dask" if scheduler else "loky", scheduler=scheduler, retries=retries,
-            wall_budget_s=job_timeout, on_plan=on_plan, on_notice=on_notice,
+            job_list, out_dir, EpisodeJobs(episode_fn),
+            RunOptions(n_workers, backend="dask" if scheduler else "loky", scheduler=scheduler, retries=retries,
+                       wall_budget_s=job_timeout),
+            RunHooks(on_outcome=on_outcome, on_plan=on_plan, on_notice=on_notice),
         )
         if task is not None:
             progress.update(task, completed=len(job_list))

@@ -47,3 +47,15 @@ class CheckpointError(TrustmarlError):
     """A policy checkpoint is missing or does not fit the observation layout."""
 
     exit_code = 6
+
+
+def names_listed(items: list[str], limit: int = 5) -> str:
+    """'a, b, c' for an error line; past `limit` names, '(+N more)'."""
+    shown = ", ".join(items[:limit])
+    return shown if len(items) <= limit else f"{shown} (+{len(items) - limit} more)"
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type when the message is empty), for a one-line error."""
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__

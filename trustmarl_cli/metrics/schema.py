@@ -138,7 +138,7 @@ TRUST_SCHEMA = pa.schema(
         ("n_trust_cav", pa.int64()),
         ("n_observations", pa.int64()),  # δ observations (Eq 18) in the interval
         ("cooperative_observation_share", pa.float64()),  # share with δ = 1
-        ("n_obs_target_follower", pa.int64()),  # δ observations by role (observe.trust_observer.ROLES)
+        ("n_obs_target_follower", pa.int64()),  # δ observations by role (episode.trust_observer.ROLES)
         ("n_obs_cut_in", pa.int64()),
         ("n_obs_close_follower", pa.int64()),
         ("n_obs_leader_brake", pa.int64()),

@@ -1,6 +1,6 @@
 """Trust, games and rewards aggregated for the `trust` table and the episode row.
 
-The observer (`observe.trust_observer`) and the stepper hand over what happened
+The observer (`episode.trust_observer`) and the stepper hand over what happened
 at each step; this module bins it by trust-table interval and by the true style
 of the trusted vehicle. The style is used here only, for reporting: no δ, trust
 value or decision ever reads it (docs/decisions/trust_integration.md).
@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 N_GROUPS = 4  # reporting groups of the trusted vehicle: cooperative, normal, aggressive (STYLES order), CAV
-ROLE_NAMES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # observe.trust_observer.ROLES
+ROLE_NAMES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # episode.trust_observer.ROLES
 
 
 class TrustTotals:

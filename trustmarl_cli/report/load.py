@@ -46,7 +46,7 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
-from trustmarl_cli.run.store import first_line, names_listed
+from trustmarl_cli.errors import first_line, names_listed
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
 _REPAIR_HINT = "; to repair, run `trustmarl run <matrix> --out {dir}` again (`trustmarl verify {dir}` lists every problem)"

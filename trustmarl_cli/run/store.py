@@ -34,7 +34,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from trustmarl_cli.errors import OutputError
+from trustmarl_cli.errors import OutputError, first_line
 from trustmarl_cli.metrics.schema import OPTIONAL_TABLES, PARTITION_SCHEMA, REQUIRED_TABLES, TABLE_SCHEMAS
 from trustmarl_cli.spec.models import JobSpec
 
@@ -259,16 +259,6 @@ def _check_row_counts(footers: Mapping[str, pq.FileMetaData], paths: Mapping[str
         if table in footers and footers[table].num_rows != rows:
             problems.append(Problem(paths[table], f"{footers[table].num_rows} rows, {source} is {rows}", job_id))
     return problems
-
-
-def names_listed(items: list[str], limit: int = 5) -> str:
-    shown = ", ".join(items[:limit])
-    return shown if len(items) <= limit else f"{shown} (+{len(items) - limit} more)"
-
-
-def first_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
 def check_job_spec(out_dir: Path, job_id: str) -> tuple[JobSpec | None, Problem | None]:

@@ -1,8 +1,8 @@
 """A PettingZoo Parallel environment over the SUMO episode stepper (issue 8, section 1).
 
 One agent per CAV in the network; agents appear as CAVs depart and leave as they
-arrive (terminated). It wraps `run.stepper.EpisodeStepper` through
-`run.episode.OpenEpisode`: the same scenario, demand, drivers, recorder and metric
+arrive (terminated). It wraps `episode.stepper.EpisodeStepper` through
+`episode.loop.OpenEpisode`: the same scenario, demand, drivers, recorder and metric
 tables as `trustmarl run`, never a second episode loop.
 
 - Observation: Eq 14 (`learn.observation.build_observations`), trust inputs and
@@ -31,8 +31,8 @@ from pettingzoo import ParallelEnv
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_lateral_codes
-from trustmarl_cli.run.episode import OpenEpisode, plan_job_demand
-from trustmarl_cli.run.stepper import EpisodeClock
+from trustmarl_cli.episode.loop import OpenEpisode, plan_job_demand
+from trustmarl_cli.episode.stepper import EpisodeClock
 from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.trust.params import TrustParams
 

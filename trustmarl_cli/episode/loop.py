@@ -15,8 +15,8 @@ from trustmarl_cli.control.base import Controller
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
 from trustmarl_cli.metrics.zone import RouteGeometry
-from trustmarl_cli.run.fleet import Fleet
-from trustmarl_cli.run.stepper import EpisodeClock, EpisodeStepper, LaneTable
+from trustmarl_cli.episode.fleet import Fleet
+from trustmarl_cli.episode.stepper import EpisodeClock, EpisodeStepper, LaneTable
 from trustmarl_cli.sim import outputs
 from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_version
 from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs

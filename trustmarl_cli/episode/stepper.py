@@ -30,8 +30,8 @@ from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_re
 from trustmarl_cli.metrics.timespace import TimespaceRecorder
 from trustmarl_cli.metrics.trust_totals import TrustTotals
 from trustmarl_cli.metrics.zone import merge_zone_bounds
-from trustmarl_cli.observe.trust_observer import TrustObserver
-from trustmarl_cli.run.fleet import Fleet
+from trustmarl_cli.episode.trust_observer import TrustObserver
+from trustmarl_cli.episode.fleet import Fleet
 from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
 from trustmarl_cli.sim.session import INVALID_READING, SumoSession

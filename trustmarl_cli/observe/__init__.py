@@ -1,1 +1,0 @@
-"""Stateful observers of a running episode: trust from observed interactions (Eqs 17-18)."""
