@@ -81,19 +81,19 @@ def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, in
     """Decision steps per second of SUMO training episodes (trust-marl, stage 4 cells, 10 Hz),
     acting with MASAC, with or without its gradient updates; returns (steps/s, steps, updates)."""
     from trustmarl_cli.learn.config import LearnerConfig
-    from trustmarl_cli.train.curriculum import TrainSpec, run_training_episode, episode_cell, _scenario
+    from trustmarl_cli.spec.training import TrainingEpisodeSpec
+    from trustmarl_cli.train.curriculum import run_training_episode, episode_cell, _scenario
     from trustmarl_cli.spec.models import JobSpec
     from trustmarl_cli.train.env import ArrayEnv
     import trustmarl_cli
 
-    spec = TrainSpec(method="trust-marl")
     learner = build_learner("masac", OBSERVATION_LAYOUT, LearnerConfig(warmup_steps=0 if with_updates else 10**9))
     steps = updates = 0
     started = time.perf_counter()
     for episode in range(episodes):
         density, penetration, seed = episode_cell("4", 0, episode)
         job = JobSpec(method="trust-marl", penetration=penetration, density=density, seed=seed,
-                      scenario=_scenario(spec.setup), code_version=trustmarl_cli.__version__)
+                      scenario=_scenario(TrainingEpisodeSpec()), code_version=trustmarl_cli.__version__)
         before = learner.env_steps
         stats = run_training_episode(ArrayEnv(job), learner, {})
         steps += learner.env_steps - before

@@ -164,6 +164,7 @@ def freezing_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[s
     """
     if job.seed == 0:
         return fake_tables(job)
+    from trustmarl_cli.files import atomic_write
     from trustmarl_cli.run import store
 
     path = store.table_path(Path(os.environ[OUT_ENV]), "vehicles", job)
@@ -175,7 +176,7 @@ def freezing_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[s
         while True:
             time.sleep(1)
 
-    store._publish_atomic(path, write_half_then_hold)
+    atomic_write(path, write_half_then_hold)
     raise AssertionError("unreachable")
 
 
@@ -209,3 +210,24 @@ def writer_main(out_dir: str, target_table: str, signal_file: str) -> None:
 
 if __name__ == "__main__":
     writer_main(*sys.argv[1:4])
+
+
+def freezing_run(tmp_path: Path, name: str) -> tuple[Path, Path, Path, dict[str, str]]:
+    """A three-job matrix whose seeds 1 and 2 freeze half-way through a file (`freezing_episode`), and the
+    environment a `trustmarl run` subprocess needs for it: (matrix, out_dir, state_dir, env)."""
+    from trustmarl_cli.run.job import EPISODE_FN_ENV
+
+    out_dir, state = tmp_path / "out", tmp_path / "state"
+    matrix = tmp_path / "m.yaml"
+    matrix.write_text(
+        f"name: {name}\nmethods: [human]\npenetrations: [0]\ndensities: [300]\nseeds: [0, 1, 2]\n"
+        "scenario: {warmup_s: 10, duration_s: 20}\n"
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")]),
+        EPISODE_FN_ENV: "fakes:freezing_episode",
+        STATE_ENV: str(state),
+        OUT_ENV: str(out_dir),
+    }
+    return matrix, out_dir, state, env

@@ -55,18 +55,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_sigint_stops_cleanly_and_a_rerun_resumes(tmp_path):
-    out_dir, state = tmp_path / "out", tmp_path / "state"
-    (tmp_path / "m.yaml").write_text(
-        "name: sig\nmethods: [human]\npenetrations: [0]\ndensities: [300]\nseeds: [0, 1, 2]\n"
-        "scenario: {warmup_s: 10, duration_s: 20}\n"
-    )
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
-        executor.EPISODE_FN_ENV: "fakes:freezing_episode",
-        fakes.STATE_ENV: str(state),
-        fakes.OUT_ENV: str(out_dir),
-    }
+    matrix, out_dir, state, env = fakes.freezing_run(tmp_path, "sig")
     command = [sys.executable, "-c", "from trustmarl_cli.cli import app; app()",
                "run", str(tmp_path / "m.yaml"), "--out", str(out_dir), "--jobs", "2"]
     child = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

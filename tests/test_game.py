@@ -145,7 +145,7 @@ def test_game_type_rule():
 
 def test_style_probabilities_are_distributions_moving_to_yielding_with_trust():
     trust = np.linspace(0.0, 1.0, 11)
-    p, q = style_probabilities(trust)
+    p, q = style_probabilities(trust, GameParams())
     for probs in (p, q):
         assert np.all(probs > 0.0)
         np.testing.assert_allclose(probs.sum(axis=1), 1.0)
@@ -156,7 +156,7 @@ def test_style_probabilities_are_distributions_moving_to_yielding_with_trust():
 
 
 def test_cavs_use_design_probabilities_whatever_the_trust():
-    p, q = follower_type_probabilities(np.array([0.0, 0.0]), np.array([True, False]))
+    p, q = follower_type_probabilities(np.array([0.0, 0.0]), np.array([True, False]), GameParams())
     np.testing.assert_allclose(p[0], GameParams().cav_p)
     np.testing.assert_allclose(q[0], GameParams().cav_q)
     np.testing.assert_allclose(p[1], GameParams().aggressive_p)
@@ -166,7 +166,7 @@ def test_cavs_use_design_probabilities_whatever_the_trust():
 
 def test_outcomes_flag_unsafe_merges_only():
     # 45 m behind at 8 m/s closing: safe (time gap >= 1 s, TTC >= 1.5 s over the horizon) unless it accelerates
-    out = predict_outcomes(situation(3, rear_gap_m=np.array([5.0, 45.0, INF])))
+    out = predict_outcomes(situation(3, rear_gap_m=np.array([5.0, 45.0, INF])), GameParams())
     assert out.conflict[:, :, EGO_KEEP].sum() == 0
     np.testing.assert_array_equal(out.conflict[0, :, EGO_CHANGE], [True, True, True, True])
     np.testing.assert_array_equal(out.conflict[1, :, EGO_CHANGE], [True, False, False, False])  # accelerating closes it
@@ -175,7 +175,7 @@ def test_outcomes_flag_unsafe_merges_only():
 
 
 def test_cooperative_payoffs_exclude_infeasible_lane_change_of_follower():
-    r = cooperative_payoffs(situation(2, follower_can_change=np.array([False, True])))
+    r = cooperative_payoffs(situation(2, follower_can_change=np.array([False, True])), GameParams())
     assert np.all(np.isneginf(r[0, CHANGE_LANE])) and np.all(np.isfinite(r[1, CHANGE_LANE]))
 
 
@@ -185,7 +185,7 @@ def test_trust_in_a_human_follower_flips_the_merge():
     sit = situation(2, rear_gap_m=45.0, distance_to_lane_end_m=150.0)
     for reading in ("as_printed", "expected"):
         d = solve_lane_change_games(sit, np.array([0.0, 1.0]), np.array([False, False]),
-                                    params=GameParams(noncoop_payoff=reading))
+                                    params=GameParams(noncoop_payoff=reading), tau=0.4)
         np.testing.assert_array_equal(d.ego_changes, [False, True])
         assert not d.cooperative.any()
         assert d.follower_response[1] == KEEP  # accelerating into the merging ego would force hard braking
@@ -193,13 +193,22 @@ def test_trust_in_a_human_follower_flips_the_merge():
 
 def test_trusted_cav_follower_makes_room_cooperatively():
     sit = situation(1, rear_gap_m=10.0, follower_can_change=True)
-    d = solve_lane_change_games(sit, np.array([0.9]), np.array([True]))
+    d = solve_lane_change_games(sit, np.array([0.9]), np.array([True]), params=GameParams(), tau=0.4)
     assert d.cooperative[0] and d.ego_changes[0] and d.follower_response[0] == CHANGE_LANE
 
 
 def test_game_theory_ablation_type_follows_partner_type():
-    d = solve_without_trust(situation(2), np.array([True, False]))
+    d = solve_without_trust(situation(2), np.array([True, False]), GameParams(), tau=0.4, neutral_trust=0.5)
     np.testing.assert_array_equal(d.cooperative, [True, False])
+
+
+def test_game_theory_ablation_types_humans_at_the_neutral_trust_it_is_given():
+    """The ablation's human follower is typed as a driver at `neutral_trust` (the scenario's T(0)), not at 0.5."""
+    sit = situation(1, rear_gap_m=45.0, distance_to_lane_end_m=150.0)  # where trust flips the merge (above)
+    human = np.array([False])
+    changes = [bool(solve_without_trust(sit, human, GameParams(), tau=0.4, neutral_trust=t).ego_changes[0])
+               for t in (0.0, 1.0)]
+    assert changes == [False, True]
 
 
 # --- vectorized solver = per-pair reference loop --------------------------------

@@ -12,12 +12,12 @@ from test_rule_based_missed_slot import ACCEL_END, _state
 
 from trustmarl_cli.control.game_theory import GameTheoryController
 from trustmarl_cli.control.lane_change_games import (
-    GameSetup,
     change_is_safe,
     find_lane_change_games,
     keeps_gaps,
     solve_games,
 )
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.control.trust_sensitive import TrustSensitiveController
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import LEFT
@@ -31,15 +31,15 @@ def _merger_beside_a_queue(ego_x: float, follower_speed: float, rear_gap: float)
 
 
 def _lateral(controller, state, fallback: bool) -> int:
-    controller.reset(0, ScenarioSpec(lane_end_gap_acceptance=fallback))
+    controller.reset(0, EpisodeParams.for_scenario(ScenarioSpec(lane_end_gap_acceptance=fallback)))
     return int(controller.act(state, np.array([0])).lateral[0])
 
 
 def test_the_game_refuses_a_gap_that_gap_acceptance_allows():
     state = _merger_beside_a_queue(ACCEL_END, follower_speed=2.0, rear_gap=4.0)
-    setup = GameSetup.for_scenario(ScenarioSpec())
-    games = find_lane_change_games(state, np.array([0]), setup)
-    decision = solve_games(state, games, setup)
+    params = EpisodeParams.for_scenario(ScenarioSpec())
+    games = find_lane_change_games(state, np.array([0]), params.game)
+    decision = solve_games(state, games, params)
     assert not (decision.ego_changes & change_is_safe(state, games, decision))[0]
     assert keeps_gaps(state.road, games.ego, games.target)[0]
 
@@ -50,7 +50,7 @@ def test_a_merger_at_the_lane_end_merges_by_gap_acceptance_in_both_game_methods(
         assert _lateral(controller, state, fallback=False) == 0  # the game alone: it waits
         assert _lateral(controller, state, fallback=True) == LEFT
     controller = GameTheoryController()
-    controller.reset(0, ScenarioSpec(lane_end_gap_acceptance=True))
+    controller.reset(0, EpisodeParams.for_scenario(ScenarioSpec(lane_end_gap_acceptance=True)))
     assert np.isnan(controller.act(state, np.array([0])).accel[0])  # no keep plan holds it while it changes
 
 

@@ -13,6 +13,7 @@ import pytest
 
 from trustmarl_cli.control import available_methods, build_controller
 from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import lateral_mask
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import (
@@ -23,7 +24,6 @@ from trustmarl_cli.traffic.human_driver import (
     human_decisions,
     lane_change_direction,
 )
-from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.update import UniformTrust
 
 MERGE_START, ACCEL_END = 1000.0, 1250.0
@@ -63,12 +63,13 @@ def test_human_at_the_lane_end_waits_for_a_gap_then_merges():
 def test_every_method_merges_a_cav_standing_at_the_lane_end_when_the_mainline_is_clear(method):
     scenario = ScenarioSpec()
     road, params = _stopped_at_lane_end(ACCEL_END - 600.0)
-    trust = TrustParams.for_scenario(scenario)
+    episode = EpisodeParams.for_scenario(scenario)
+    trust = episode.trust
     state = TrafficState(
         time_s=500.0, road=road, params=params, human=human_decisions(road, params),
         is_cav=np.array([True, False]), is_ramp=np.array([True, False]), has_merged=np.zeros(2, dtype=bool),
         slot=np.arange(2), trust=UniformTrust(trust.tau, trust.initial_trust), accel=np.zeros(2),
     )
     controller = build_controller(method)  # learned methods load their shipped policy
-    controller.reset(0, scenario)
+    controller.reset(0, episode)
     assert controller.act(state, np.array([0])).lateral.tolist() == [LEFT]

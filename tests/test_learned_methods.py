@@ -15,14 +15,21 @@ from typer.testing import CliRunner
 
 from trustmarl_cli.cli import app
 from trustmarl_cli.control import LEARNED
-from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
-from trustmarl_cli.train.curriculum import TrainingSetup, TrainSpec, train
+from trustmarl_cli.spec.training import LearnerOverrides, TrainingEpisodeSpec, TrainJobSpec
+from trustmarl_cli.train.curriculum import TrainingRun, train
 from trustmarl_cli.train.env import ArrayEnv, MergingParallelEnv
 
-SMALL = LearnerConfig(warmup_steps=20, batch_size=16, updates_per_step=0.5, rollout_steps=40, replay_capacity=5_000)
-TINY_TRAINING = TrainingSetup(mainline_length_m=TINY.mainline_length_m, merge_position_m=TINY.merge_position_m,
-                              warmup_s=20.0, duration_s=40.0, decision_interval_s=0.5)
+SMALL = LearnerOverrides(warmup_steps=20, batch_size=16, updates_per_step=0.5, rollout_steps=40, replay_capacity=5_000)
+TINY_TRAINING = TrainingEpisodeSpec(mainline_length_m=TINY.mainline_length_m, merge_position_m=TINY.merge_position_m,
+                                    warmup_s=20.0, duration_s=40.0, decision_interval_s=0.5)
+
+
+def tiny_run(out: Path, method: str, *, algorithm: str = "masac", seed: int = 0, steps: int = 150) -> TrainingRun:
+    """A stage-1 training of a few decisions on the tiny network, in `out`."""
+    job = TrainJobSpec(method=method, algorithm=algorithm, seed=seed, stage="1", steps=steps, episode=TINY_TRAINING,
+                       learner=SMALL, code_version="test")
+    return TrainingRun(job, out)
 
 
 def _env_job(method="trust-marl", penetration=70.0):
@@ -66,7 +73,7 @@ def tiny_policies(tmp_path_factory):
     root = tmp_path_factory.mktemp("policies")
     out = {}
     for method in LEARNED:
-        spec = TrainSpec(method=method, stage="1", seed=3, steps=150, out=root / method, setup=TINY_TRAINING, learner_config=SMALL)
+        spec = tiny_run(root / method, method, seed=3)
         train(spec)
         out[method] = root / method / "policy.pt"
     return out
@@ -82,7 +89,7 @@ def test_training_writes_checkpoints_curves_and_finite_losses(tiny_policies):
 
 @pytest.mark.parametrize("algo", ["maddpg", "mappo", "maa2c"])
 def test_every_learner_trains_on_sumo(tmp_path, algo):
-    spec = TrainSpec(method="marl", algorithm=algo, stage="1", seed=1, steps=150, out=tmp_path, setup=TINY_TRAINING, learner_config=SMALL)
+    spec = tiny_run(tmp_path, "marl", algorithm=algo, seed=1)
     train(spec)
     curves = pq.read_table(tmp_path / "training.parquet").to_pandas()
     assert (curves.algorithm == algo).all() and np.isfinite(curves.episode_reward).all()
@@ -92,11 +99,10 @@ def test_same_seed_and_steps_give_the_same_checkpoint_even_after_an_interruption
     def digest(path: Path) -> str:
         return hashlib.sha256(path.read_bytes()).hexdigest()
 
-    whole = TrainSpec(method="marl", stage="1", seed=5, steps=100, out=tmp_path / "whole", setup=TINY_TRAINING, learner_config=SMALL)
+    whole = tiny_run(tmp_path / "whole", "marl", seed=5, steps=100)
     train(whole)
     # The same training stopped (as by Ctrl-C) after its first episode, then resumed by the same command.
-    resumed = TrainSpec(method="marl", stage="1", seed=5, steps=100, out=tmp_path / "parts", setup=TINY_TRAINING,
-                        learner_config=SMALL)
+    resumed = tiny_run(tmp_path / "parts", "marl", seed=5, steps=100)
 
     def stop(row):
         raise KeyboardInterrupt
@@ -143,8 +149,7 @@ def test_the_checkpoint_hash_is_part_of_the_job_id(tmp_path, tiny_policies):
     assert original.policy.sha256 == hashlib.sha256(moved.read_bytes()).hexdigest()
     assert job_for(moved).job_id == original.job_id  # the same policy elsewhere: the same job
     retrained = tmp_path / "retrained"
-    train(TrainSpec(method="marl", stage="1", seed=4, steps=40, out=retrained, setup=TINY_TRAINING,
-                    learner_config=SMALL))
+    train(tiny_run(retrained, "marl", seed=4, steps=40))
     assert job_for(retrained / "policy.pt").job_id != original.job_id  # another policy: another job
 
 

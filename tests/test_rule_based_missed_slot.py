@@ -13,11 +13,11 @@ import numpy as np
 from test_episode import _job
 
 from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.control.rule_based import MISSED_SLOT_M, RuleBasedController, slot_missed
 from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import LEFT, DriverParams, RoadState, human_decisions
-from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.update import UniformTrust
 
 MERGE_START, ACCEL_END = 1000.0, 1250.0
@@ -41,7 +41,7 @@ def _state(time_s, lane, x, speed, is_cav, is_ramp) -> TrafficState:
         desired_speed=np.full(n, 30.0), time_headway=np.full(n, 1.2), max_accel=np.full(n, 1.0),
         politeness=np.full(n, 0.2), yield_from_m=np.full(n, np.nan), closes_gaps=np.zeros(n, dtype=bool),
     )
-    trust = TrustParams.for_scenario(ScenarioSpec())
+    trust = EpisodeParams.for_scenario(ScenarioSpec()).trust
     return TrafficState(
         time_s=time_s, road=road, params=params, human=human_decisions(road, params), is_cav=np.array(is_cav),
         is_ramp=np.array(is_ramp), has_merged=np.zeros(n, dtype=bool), slot=np.arange(n),
@@ -51,7 +51,7 @@ def _state(time_s, lane, x, speed, is_cav, is_ramp) -> TrafficState:
 
 def test_mainline_cav_does_not_brake_for_a_queued_ramp_predecessor_far_behind():
     controller = RuleBasedController()
-    controller.reset(0, ScenarioSpec())
+    controller.reset(0, EpisodeParams.for_scenario(ScenarioSpec()))
     # t=0: a ramp vehicle queued 200 m before the acceleration lane enters the zone; the CAV is still upstream
     controller.act(_state(0.0, [0, 1], [800.0, 650.0], [0.0, 25.0], [False, True], [True, False]), np.array([1]))
     # t=1: the CAV entered after it and is now 50 m ahead of it: that slot is missed
@@ -62,7 +62,7 @@ def test_mainline_cav_does_not_brake_for_a_queued_ramp_predecessor_far_behind():
 
 def test_ramp_cav_at_the_lane_end_does_not_wait_for_a_predecessor_far_behind():
     controller = RuleBasedController()
-    controller.reset(0, ScenarioSpec())
+    controller.reset(0, EpisodeParams.for_scenario(ScenarioSpec()))
     # the mainline human entered the zone first; the ramp CAV stands at the lane end, 500 m ahead of it
     controller.act(_state(0.0, [1, 0], [710.0, 600.0], [25.0, 10.0], [False, True], [False, True]), np.array([1]))
     state = _state(1.0, [1, 0], [750.0, ACCEL_END - 1.0], [25.0, 0.0], [False, True], [False, True])

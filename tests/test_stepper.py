@@ -8,6 +8,7 @@ from test_episode import _job
 
 import trustmarl_cli.episode.loop as episode_module
 from trustmarl_cli.control.base import Actions
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SpecError
 from trustmarl_cli.episode.stepper import EpisodeClock, EpisodeStepper
 
@@ -20,7 +21,7 @@ class TenHertz:
     def __init__(self):
         self.full, self.light, self.rewards_seen = 0, 0, []
 
-    def reset(self, seed, scenario):
+    def reset(self, seed, params):
         pass
 
     def act(self, state, cav_index):
@@ -53,4 +54,5 @@ def test_a_controller_interval_must_divide_the_human_models():
     job = _job()
     clock = EpisodeClock.for_scenario(job.scenario, None)
     with pytest.raises(SpecError, match="decision_interval_s"):
-        EpisodeStepper(None, type("F", (), {"size": 1})(), None, None, job.scenario, clock, 0.3)
+        EpisodeStepper(None, type("F", (), {"size": 1})(), None, None, EpisodeParams.for_scenario(job.scenario),
+                       clock, 0.3)

@@ -121,11 +121,11 @@ def test_delta_close_follower_against_a_nominal_driver():
 
 
 def test_yielding_follower_gains_and_closing_follower_loses_trust():
-    memory = PairMemory(capacity=4)
+    memory = PairMemory(capacity=4, initial_trust=0.5)
     for _ in range(5):
         delta = delta_target_follower(np.array([-0.5, 0.3]), np.zeros(2), np.array([20.0, 10.0]),
                                       np.array([20.0, 12.0]), np.full(2, 25.0), EVIDENCE)
-        trust = observe_interactions(memory, [0, 0], [1, 2], delta)
+        trust = observe_interactions(memory, [0, 0], [1, 2], delta, 0.6)
     assert trust[0] > 0.9 > 0.4 > 0.1 > trust[1]
 
 
@@ -138,7 +138,7 @@ def test_memory_defaults_to_initial_trust():
 
 
 def test_memory_remembers_and_forgets_departed_vehicles():
-    memory = PairMemory(capacity=4)
+    memory = PairMemory(capacity=4, initial_trust=0.5)
     memory.write([0, 0, 1, 3], [1, 2, 2, 1], [0.9, 0.1, 0.7, 0.3])
     np.testing.assert_allclose(memory.lookup([0, 0, 1, 3, 2], [1, 2, 2, 1, 0]), [0.9, 0.1, 0.7, 0.3, 0.5])
     memory.forget([1])  # vehicle in slot 1 leaves: as truster (1, 2) and as trusted (0, 1), (3, 1)
@@ -148,7 +148,7 @@ def test_memory_remembers_and_forgets_departed_vehicles():
 
 
 def test_memory_grows_for_large_slots_and_keeps_old_values():
-    memory = PairMemory(capacity=2)
+    memory = PairMemory(capacity=2, initial_trust=0.5)
     memory.write([0], [1], [0.8])
     memory.write([5], [0], [0.2])
     assert memory.capacity >= 6
@@ -156,7 +156,7 @@ def test_memory_grows_for_large_slots_and_keeps_old_values():
 
 
 def test_repeated_interactions_match_closed_form():
-    memory = PairMemory(capacity=4)
+    memory = PairMemory(capacity=4, initial_trust=0.5)
     deltas = np.array([1, 0, 0, 1, 1, 0, 1], dtype=float)
     for d in deltas:
         observe_interactions(memory, [2], [3], [d], alpha_hat=0.6)
@@ -166,7 +166,7 @@ def test_repeated_interactions_match_closed_form():
 
 def test_duplicate_pairs_are_refused():
     with pytest.raises(ValueError, match="more than once"):
-        observe_interactions(PairMemory(4), [0, 0], [1, 1], [1.0, 0.0])
+        observe_interactions(PairMemory(4, initial_trust=0.5), [0, 0], [1, 1], [1.0, 0.0], 0.6)
 
 
 @settings(max_examples=50, deadline=None)
@@ -213,7 +213,7 @@ def test_comfort_and_efficiency_rewards():
 
 def test_self_reward_weights_each_term():
     args = ([2.0, 10.0], [1.0, -0.5], [28.0, 30.0])
-    np.testing.assert_allclose(self_reward(*args), [-1 - 1 - 2, 0 - 0.5 - 0])
+    np.testing.assert_allclose(self_reward(*args, TrustParams()), [-1 - 1 - 2, 0 - 0.5 - 0])
     weighted = TrustParams(w_safety=2.0, w_comfort=0.5, w_efficiency=0.1)
     np.testing.assert_allclose(self_reward(*args, params=weighted), [-2 - 0.5 - 0.2, -0.25])
 

@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from trustmarl_cli.errors import ResultsError, TrustmarlError
+from trustmarl_cli.errors import TrustmarlError
 
 if TYPE_CHECKING:
     from trustmarl_cli.run.executor import JobStatus, RunSummary
@@ -347,71 +347,171 @@ def report(
         "--paired-against", help="a method to pair every other method with, seed by seed (repeat for several) "
                                  "[default: rule-based, and human where the results hold it]")] = None,
 ) -> None:
-    """Build report.md, a self-contained report.html, their figures and CSV tables from results folders."""
+    """Build report.md, a self-contained report.html, their figures and CSV tables from results folders.
+
+    Training folders (`trustmarl train`) and curve files add Figure 4; given alone, they make a training report.
+    """
     from trustmarl_cli.report import build_report
-    from trustmarl_cli.report.build import PAIRED_BASELINES
+    from trustmarl_cli.report.build import PAIRED_BASELINES, build_training_report
+    from trustmarl_cli.report.load import is_training_folder
 
     with _user_errors():
-        dirs = [p for p in paths if not (p.suffix == ".parquet" and p.is_file())]
-        training = [p for p in paths if p.suffix == ".parquet" and p.is_file()]
+        training = [p for p in paths if (p.suffix == ".parquet" and p.is_file()) or is_training_folder(p)]
+        dirs = [p for p in paths if p not in training]
         if not dirs:
-            raise ResultsError("give at least one results folder (training files alone make no report)")
-        report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training,
-                                 paired_baselines=tuple(paired_against) if paired_against else PAIRED_BASELINES)
+            report_md = build_training_report(training, out if out is not None else paths[0] / "report")
+        else:
+            report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training,
+                                     paired_baselines=tuple(paired_against) if paired_against else PAIRED_BASELINES)
     Console().print(str(report_md), highlight=False, soft_wrap=True)
 
 
 @app.command()
 def train(
-    stage: Annotated[str, typer.Option("--stage", help="curriculum (all stages in order) or one stage: 1-5")] = "curriculum",
-    algo: Annotated[str, typer.Option("--algo", help="learner: masac, maddpg, mappo or maa2c")] = "masac",
-    method: Annotated[str, typer.Option("--method", help="learned method: trust-marl, marl, marl-gt, noncoop-marl")] = "trust-marl",
-    seed: Annotated[int, typer.Option("--seed", min=0, help="training seed (networks, exploration, episodes)")] = 0,
-    steps: Annotated[int, typer.Option("--steps", min=1, help="decision steps per stage")] = 20_000,
-    out: Annotated[Path | None, typer.Option("--out", help="output folder [default: policies/<method>]")] = None,
-    episode_s: Annotated[float, typer.Option("--episode-s", min=10.0, help="simulated seconds of each training "
-                                             "episode after its warm-up")] = 240.0,
-    warmup_s: Annotated[float, typer.Option("--warmup-s", min=0.0, help="simulated warm-up of each training "
-                                            "episode (agents act from the start)")] = 60.0,
+    matrix: Annotated[Path | None, typer.Argument(
+        help="training matrix YAML, e.g. experiments/train/figure4.yaml; without it, the flags below "
+             "make a one-job matrix")] = None,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="output folder [default: training/<name> for a matrix, policies/<method> for one job]")] = None,
+    jobs: Annotated[
+        int | None, typer.Option("--jobs", "-j", min=1, help="local worker processes [default: available CPUs]")
+    ] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        "--scheduler", envvar=SCHEDULER_ENV, help="Dask scheduler address (tcp://HOST:8786): train there")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="print the jobs and what is finished; run nothing")] = False,
+    retries: Annotated[int, typer.Option("--retries", min=0, help="resubmit a failed training up to N times")] = 0,
+    stage: Annotated[str | None, typer.Option(
+        "--stage", help="one-job shortcut: curriculum (all stages in order) or one stage: 1-5")] = None,
+    algo: Annotated[str | None, typer.Option("--algo", help="one-job shortcut: masac, maddpg, mappo or maa2c")] = None,
+    method: Annotated[str | None, typer.Option(
+        "--method", help="one-job shortcut: trust-marl, marl, marl-gt or noncoop-marl")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", min=0, help="one-job shortcut: training seed")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, help="one-job shortcut: decision steps per stage")] = None,
+    episode_s: Annotated[float | None, typer.Option(
+        "--episode-s", min=10.0, help="one-job shortcut: simulated seconds of each episode after its warm-up")] = None,
+    warmup_s: Annotated[float | None, typer.Option(
+        "--warmup-s", min=0.0, help="one-job shortcut: simulated warm-up of each episode")] = None,
 ) -> None:
-    """Train a learned method's policy with the curriculum of Section 5.2; rerun the same command to resume."""
-    from trustmarl_cli.control.learned import LEARNED_METHODS
+    """Train learned policies (Section 5.2): a training matrix, or one job from the flags; rerun to resume."""
+    import trustmarl_cli
     from trustmarl_cli.errors import SpecError
-    from trustmarl_cli.learn.algos import ALGORITHMS
-    from trustmarl_cli.train.curriculum import STAGES, TrainingSetup, TrainSpec
-    from trustmarl_cli.train.curriculum import train as run_training
+    from trustmarl_cli.plan.training import expand_training
+    from trustmarl_cli.run.store import ensure_writable
+    from trustmarl_cli.spec.load import load_training_matrix
+    from trustmarl_cli.train.jobs import TrainingJobs, check_learner_overrides, one_job_matrix
 
     console = Console()
+    shortcut = {"--stage": stage, "--algo": algo, "--method": method, "--seed": seed, "--steps": steps,
+                "--episode-s": episode_s, "--warmup-s": warmup_s}
     with _user_errors():
-        if method not in LEARNED_METHODS:
-            raise SpecError(f"--method: {method!r} is not a learned method ({', '.join(LEARNED_METHODS)})")
-        if algo not in ALGORITHMS:
-            raise SpecError(f"--algo: unknown learner {algo!r} ({', '.join(ALGORITHMS)})")
-        if stage != "curriculum" and stage not in STAGES:
-            raise SpecError(f"--stage: {stage!r} is neither 'curriculum' nor one of {', '.join(STAGES)}")
-        spec = TrainSpec(method=method, algorithm=algo, stage=stage, seed=seed, steps=steps,
-                         out=out if out is not None else Path("policies") / method,
-                         setup=TrainingSetup(warmup_s=warmup_s, duration_s=episode_s))
-        n_stages = len(spec.stages())
-        with Progress(
-            TextColumn("{task.fields[stage]}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-            TextColumn("reward {task.fields[reward]}"), console=console,
-        ) as progress:
-            task = progress.add_task("train", total=n_stages * steps, stage="stage ?", reward="-")
-            def on_episode(row: dict) -> None:
-                index = spec.stages().index(row["stage"])
-                progress.update(task, completed=index * steps + min(row["stage_steps"], steps),
-                                stage=f"stage {row['stage']}", reward=f"{row['episode_reward']:.3f}")
+        if matrix is not None:
+            given = [flag for flag, value in shortcut.items() if value is not None]
+            if given:
+                raise SpecError(f"{', '.join(given)}: the one-job flags cannot be combined with a matrix file; "
+                                "set them in the matrix")
+            spec = load_training_matrix(matrix)
+            out_dir = out if out is not None else Path("training") / spec.name
+            kind = TrainingJobs(publish_to=Path(spec.publish_to) if spec.publish_to else None)
+        else:
+            spec = one_job_matrix(stage=stage, algorithm=algo, method=method, seed=seed, steps=steps,
+                                  episode_s=episode_s, warmup_s=warmup_s)
+            out_dir = out if out is not None else Path("policies") / spec.expanded_lines()[0].method
+            kind = TrainingJobs(single_folder=True)
+        job_list = expand_training(spec, trustmarl_cli.__version__)
+        check_learner_overrides(job_list)
+        if dry_run:
+            _training_dry_run(console, job_list, kind, out_dir)
+            return
+        ensure_writable(out_dir)
+        try:
+            summary = _train_with_progress(console, job_list, kind, out_dir, jobs or _default_workers(),
+                                           scheduler=scheduler or None, retries=retries)
+        except KeyboardInterrupt:
+            Console(stderr=True).print(
+                f"[yellow]interrupted:[/yellow] finished trainings and the last checkpoint of each unfinished one "
+                f"are kept in {escape(str(out_dir))}; rerun the same command to resume",
+                highlight=False, soft_wrap=True)
+            raise typer.Exit(code=EXIT_INTERRUPTED) from None
+    console.print(f"{summary.total} trainings: {summary.done} done, {summary.skipped} already finished, "
+                  f"{summary.failed} failed; results in {out_dir}", highlight=False, soft_wrap=True)
+    if summary.failed:
+        err = Console(stderr=True)
+        for outcome in summary.failures[:_FAILURES_SHOWN]:
+            err.print(f"[red]failed[/red] {outcome.job_id}: {escape(outcome.error or '')}", highlight=False,
+                      soft_wrap=True)
+        err.print("failure records (with tracebacks) are in " + escape(str(out_dir / "_failures")) +
+                  "; rerun the same command to retry them", highlight=False, soft_wrap=True)
+        raise typer.Exit(code=1)
 
+
+def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> None:
+    table = Table(title=f"training jobs in {out_dir}")
+    for column in ("job_id", "method", "algorithm", "seed", "stage", "steps/stage", "state", "episodes"):
+        table.add_column(column, no_wrap=True)
+    finished = 0
+    for job in job_list:
+        done = kind.is_finished(out_dir, job)
+        finished += done
+        try:
+            progress = kind.progress(out_dir, job)
+        except TrustmarlError:  # an unreadable progress file: the run records it as the job's failure
+            progress, state = None, "unreadable"
+        else:
+            state = "finished" if done else ("started" if progress is not None else "to run")
+        table.add_row(job.job_id, job.method, job.algorithm, str(job.seed), job.stage, str(job.steps), state,
+                      str(progress.total_episodes if progress is not None else 0))
+    console.print(table)
+    console.print(f"{len(job_list)} trainings: {finished} finished, {len(job_list) - finished} to run or resume; "
+                  "nothing run (dry run)", highlight=False, soft_wrap=True)
+
+
+def _train_with_progress(console: Console, job_list: list, kind, out_dir: Path, n_workers: int, *,
+                         scheduler: str | None, retries: int):
+    """Run the trainings under a bar of jobs done / total, with the episodes trained so far."""
+    import threading
+
+    from trustmarl_cli.errors import CheckpointError
+    from trustmarl_cli.run.executor import RunHooks, RunOptions, run_jobs
+
+    def episodes() -> int:
+        total = 0
+        for job in job_list:
             try:
-                result = run_training(spec, on_episode=on_episode)
-            except KeyboardInterrupt:
-                Console(stderr=True).print(
-                    f"[yellow]interrupted:[/yellow] the last checkpoint in {escape(str(spec.out))} is kept; "
-                    "rerun the same command to resume", highlight=False, soft_wrap=True)
-                raise typer.Exit(code=EXIT_INTERRUPTED) from None
-    console.print(f"trained {method} with {algo}, seed {seed}: stages {', '.join(result.done_stages)}; "
-                  f"policy in {spec.out / 'policy.pt'}", highlight=False, soft_wrap=True)
+                progress = kind.progress(out_dir, job)
+            except CheckpointError:
+                continue
+            total += progress.total_episodes if progress is not None else 0
+        return total
+
+    failed = 0
+    stop = threading.Event()
+    with Progress(TextColumn("trainings"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  TextColumn("episodes: {task.fields[episodes]}  failures: {task.fields[failed]}"),
+                  console=console) as progress:
+        task = progress.add_task("trainings", total=len(job_list), episodes=episodes(), failed=0)
+
+        def watch() -> None:  # workers write progress.json after every episode; read it once a second
+            while not stop.wait(1.0):
+                progress.update(task, episodes=episodes())
+
+        def on_outcome(outcome) -> None:
+            nonlocal failed
+            failed += not outcome.ok
+            progress.update(task, advance=1, failed=failed, episodes=episodes())
+
+        def on_notice(message: str) -> None:
+            progress.console.print(f"[yellow]notice:[/yellow] {escape(message)}", highlight=False, soft_wrap=True)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            return run_jobs(job_list, out_dir, kind,
+                            RunOptions(n_workers, backend="dask" if scheduler else "loky", scheduler=scheduler,
+                                       retries=retries),
+                            RunHooks(on_outcome=on_outcome, on_notice=on_notice))
+        finally:
+            stop.set()
+            watcher.join()
 
 
 @app.command()

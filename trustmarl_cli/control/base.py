@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.traffic.human_driver import DriverParams, HumanDecisions, RoadState
 from trustmarl_cli.trust.rewards import AgentRewards
 from trustmarl_cli.trust.update import TrustView
@@ -49,12 +49,14 @@ class Actions:
 class Controller(Protocol):
     """A method: reset once per episode, then asked for actions at every decision step.
 
-    `reset` reads every parameter the method uses (scan range, thresholds, decision
-    interval) from the scenario. A controller may set `decision_interval_s` (a divisor of
-    the scenario's) to be asked more often than the human model's steps; between those,
-    `TrafficState.human` is None.
+    `reset(seed, params)` hands over the episode's `EpisodeParams` (control/params.py), built once
+    per episode from the scenario and shared with the stepper: the method reads every parameter it
+    uses (trust model and scan range of Table 2, the games' setup) from it, and anything else from
+    `params.scenario` (e.g. the decision interval); never from the scenario anew or a module default.
+    A controller may set `decision_interval_s` (a divisor of the scenario's) to be asked more often
+    than the human model's steps; between those, `TrafficState.human` is None.
     """
 
-    def reset(self, seed: int, scenario: ScenarioSpec) -> None: ...
+    def reset(self, seed: int, params: EpisodeParams) -> None: ...
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions: ...

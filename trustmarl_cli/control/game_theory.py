@@ -9,7 +9,8 @@ the game-theoretic ramp merging of Liao et al. (paper ref [57]):
    (mandatory) or when MOBIL proposes a change (discretionary); the game then
    confirms or vetoes it (control/lane_change_games.py).
 2. The game type is fixed by the partner: cooperative (Eqs 20-21) with a CAV,
-   non-cooperative (Eqs 22-23) with a human (`game.solve_without_trust`).
+   non-cooperative (Eqs 22-23) with a human (`game.solve_without_trust`), typed
+   as a driver at the scenario's initial trust T_ij(0) (Table 2).
 3. The ego changes when the game says so and the gaps keep the conflict
    metric's margins (time gap and TTC, from the scenario) at the planned
    accelerations, plus MOBIL's safety test (Eq 4); otherwise it keeps its lane
@@ -28,35 +29,22 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import (
-    GameSetup,
-    apply_ego_decisions,
-    apply_follower_responses,
-    find_lane_change_games,
-    game_counts,
-    solve_games,
-)
-from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.control.lane_change_games import play_games
+from trustmarl_cli.control.params import EpisodeParams
 
 
 class GameTheoryController:
     """Games decide lane changes; IDM plus the game's yielding drives longitudinally (Table 3, ref [57])."""
 
     def __init__(self) -> None:
-        self.setup = GameSetup.for_scenario(ScenarioSpec())
+        self.params: EpisodeParams | None = None  # the episode's, from `reset`
 
-    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
-        self.setup = GameSetup.for_scenario(scenario)
+    def reset(self, seed: int, params: EpisodeParams) -> None:
+        self.params = params
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
         accel = state.human.accel_override.copy()  # IDM, and nominal yielding to merging humans
         lateral = np.zeros(state.road.x.size, dtype=np.int8)  # every CAV lane change goes through a game
-        games = find_lane_change_games(state, cav_index, self.setup)
-        decision = None
-        if games is not None:
-            decision = solve_games(state, games, self.setup)
-            apply_ego_decisions(state, games, decision, self.setup, accel, lateral)
-            apply_follower_responses(state, games, decision, self.setup, accel, lateral)
-        n_games, n_coop = game_counts(games, decision)
-        return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
-                       n_cooperative_games=n_coop)
+        played = play_games(state, cav_index, self.params, accel, lateral)  # typed by the partner, no trust
+        return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
+                       n_cooperative_games=played.n_cooperative)

@@ -13,15 +13,21 @@
 4. Plan and execution agree: the game plans braking at most CAV_MAX_DECEL, the
    strongest braking a CAV commands, and the ego's planned acceleration is sent
    with the follower's response, where it binds.
+
+`play_games` is the one pipeline (find, solve, apply the ego's decision and the follower's
+response, count) that `game-theory`, `trust-sensitive-hv` and the learned methods' `LateralGate`
+run. Every parameter comes from the episode's `control.params.EpisodeParams`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.control.params import CAV_MAX_DECEL, CONTROL_ZONE_M, EpisodeParams, GameSetup
 from trustmarl_cli.game import (
     ACCELERATE,
     CHANGE_LANE,
@@ -29,12 +35,10 @@ from trustmarl_cli.game import (
     EGO_CHANGE,
     KEEP,
     GameDecision,
-    GameParams,
     LaneChangeSituation,
     solve_lane_change_games,
     solve_without_trust,
 )
-from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
@@ -47,28 +51,11 @@ from trustmarl_cli.traffic.human_driver import (
 )
 from trustmarl_cli.traffic.neighbors import LaneNeighbors
 
-# Below the 1.5 m/s^2 that SUMO allows every vType (Table 2 b): a CAV braking at b to a stop beside a merger
-# stuck at the lane end was rear-ended by IDM followers that could brake no harder. SUMO's safe speed
-# (speedMode 31) still brakes harder where the real leader asks for it.
-CAV_MAX_DECEL = 1.0  # strongest braking a CAV commands to open or keep a gap [m/s^2]
-CONTROL_ZONE_M = 300.0  # ramp CAVs this far before the acceleration lane start playing (rule-based's zone) [m]
-
-
-@dataclass(frozen=True)
-class GameSetup:
-    """Everything the games read from the scenario (`reset(seed, scenario)`), never from module defaults."""
-
-    params: GameParams
-    scan_range_m: float
-    control_zone_m: float = CONTROL_ZONE_M
-    max_decel_mps2: float = CAV_MAX_DECEL
-    lane_end_gap_acceptance: bool = False  # `at_lane_end` egos fall back to gap acceptance (trust_game.md §10)
-
-    @staticmethod
-    def for_scenario(scenario: ScenarioSpec) -> GameSetup:
-        params = replace(GameParams(), accepted_time_gap_s=scenario.pet_conflict_s, min_ttc_s=scenario.ttc_conflict_s,
-                         decel_mps2=CAV_MAX_DECEL, lookahead_m=scenario.cav_scan_range_m)
-        return GameSetup(params, scenario.cav_scan_range_m, lane_end_gap_acceptance=scenario.lane_end_gap_acceptance)
+__all__ = [
+    "CAV_MAX_DECEL", "CONTROL_ZONE_M", "GameCounts", "GameSetup", "LaneChangeGames", "apply_ego_decisions",
+    "apply_follower_responses", "at_lane_end", "change_is_safe", "find_lane_change_games", "game_counts",
+    "keeps_gaps", "play_games", "solve_games",
+]
 
 
 @dataclass(frozen=True)
@@ -123,7 +110,7 @@ def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: Ga
     target = road.index.neighbors(road.lane + direction)
     own = state.human.own
     f = target.follower[ego]
-    near = (f >= 0) & (target.follower_gap[ego] <= setup.scan_range_m)
+    near = (f >= 0) & (target.follower_gap[ego] <= setup.params.scan_range_m)
     follower = np.where(near, f, -1)
     fs = np.maximum(follower, 0)
     _, escapes = _follower_escape(road, fs, near & state.is_cav[fs])
@@ -145,17 +132,22 @@ def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: Ga
     return LaneChangeGames(ego, direction[ego], ~approaching[ego], follower, sit, target)
 
 
-def solve_games(state: TrafficState, games: LaneChangeGames, setup: GameSetup, trust=None) -> GameDecision:
+def solve_games(state: TrafficState, games: LaneChangeGames, params: EpisodeParams, trust=None) -> GameDecision:
     """The games of this step: typed by trust (Eq 19 with the invitation rule) when `trust` is given,
-    else by the partner alone (the 'Game Theory' ablation: cooperative with a CAV, Harsanyi with a human)."""
+    else by the partner alone (the 'Game Theory' ablation: cooperative with a CAV, Harsanyi with a human).
+
+    τ (Eq 19) and the neutral trust T_ij(0) are the episode's (`params.trust`, Table 2): T(0) stands in
+    for T_ij where there is no partner, and types every human follower of the ablation.
+    """
     partner = games.has_partner
     f = np.maximum(games.follower, 0)
     partner_cav = partner & state.is_cav[f]
+    tau, neutral = params.trust.tau, params.trust.initial_trust
     if trust is None:
-        return solve_without_trust(games.situation, partner_cav, setup.params)
-    t_ij = np.where(partner, trust.between(games.ego, f), trust.initial_trust)
+        return solve_without_trust(games.situation, partner_cav, params.game.params, tau=tau, neutral_trust=neutral)
+    t_ij = np.where(partner, trust.between(games.ego, f), neutral)
     t_ji = np.where(partner_cav, trust.between(f, games.ego), np.nan)
-    return solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, setup.params, trust.tau)
+    return solve_lane_change_games(games.situation, t_ij, partner_cav, t_ji, params=params.game.params, tau=tau)
 
 
 def change_is_safe(state: TrafficState, games: LaneChangeGames, decision: GameDecision) -> np.ndarray:
@@ -257,3 +249,31 @@ def game_counts(games: LaneChangeGames | None, decision: GameDecision | None) ->
         return 0, 0
     played = games.has_partner
     return int(played.sum()), int((decision.cooperative & played).sum())
+
+
+class GameCounts(NamedTuple):
+    """What `play_games` played: the `Actions.n_games` and `Actions.n_cooperative_games` of the step."""
+
+    n_games: int
+    n_cooperative: int
+
+
+def play_games(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams, accel: np.ndarray,
+               lateral: np.ndarray, trust=None, *, followers_respond: bool = True) -> GameCounts:
+    """The games of one step, played into `accel` and `lateral` (one row per vehicle, updated in place).
+
+    1. `find_lane_change_games` among `cav_index` (egos, and their partners within d_s);
+    2. `solve_games`, typed by `trust` (Eq 19) or, without it, by the partner alone;
+    3. `apply_ego_decisions`: the egos' lane changes and planned accelerations;
+    4. `apply_follower_responses`: the CAV followers' Table 1 responses, unless `followers_respond`
+       is False (`LateralGate.recommend` reads only the egos' lateral codes);
+    5. `game_counts`: games played and cooperative ones (Eqs 20-21).
+    """
+    games = find_lane_change_games(state, cav_index, params.game)
+    decision = None
+    if games is not None:
+        decision = solve_games(state, games, params, trust)
+        apply_ego_decisions(state, games, decision, params.game, accel, lateral)
+        if followers_respond:
+            apply_follower_responses(state, games, decision, params.game, accel, lateral)
+    return GameCounts(*game_counts(games, decision))

@@ -28,15 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import (
-    GameSetup,
-    apply_ego_decisions,
-    apply_follower_responses,
-    find_lane_change_games,
-    game_counts,
-    keeps_gaps,
-    solve_games,
-)
+from trustmarl_cli.control.lane_change_games import keeps_gaps, play_games
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.spec.models import PolicyRef
@@ -76,7 +69,10 @@ def default_policy_path(method: str) -> Path:
 
 
 def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarray, params: TrustParams) -> np.ndarray:
-    """Each agent's reward under its method (table above), for vehicle rows `rows` [-]."""
+    """Each agent's reward under its method (table above), for vehicle rows `rows` [-].
+
+    `params` is the episode's trust model (`EpisodeParams.trust`): λ(T(0)) of Eq 13 with Table 2's T_ij(0), τ.
+    """
     if not method.cooperative:
         return rewards.self_reward[rows]
     if method.uses_trust:
@@ -87,7 +83,10 @@ def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarra
 
 def agent_observations(state: TrafficState, cav_index: np.ndarray, method: LearnedMethod, game_hint: np.ndarray,
                        params: TrustParams) -> tuple[np.ndarray, np.ndarray]:
-    """Eq 14 observations and lateral masks of the CAVs under a method's trust inputs."""
+    """Eq 14 observations and lateral masks of the CAVs under a method's trust inputs.
+
+    `params` is the episode's trust model (`EpisodeParams.trust`): T_ij(0) for methods without trust, d_s.
+    """
     trust = state.trust if (method.uses_trust and state.trust is not None) else UniformTrust(params.tau, params.initial_trust)
     accel = state.accel if state.accel is not None else np.zeros(state.road.x.size)
     return build_observations(state.road, accel, cav_index, state.is_cav, trust.between, game_hint,
@@ -95,12 +94,14 @@ def agent_observations(state: TrafficState, cav_index: np.ndarray, method: Learn
 
 
 class LateralGate:
-    """Turns proposed lateral actions into executed ones: mandatory merges, the game, the margins."""
+    """Turns proposed lateral actions into executed ones: mandatory merges, the game, the margins.
 
-    def __init__(self, method: LearnedMethod, scenario: ScenarioSpec):
+    `params` is the episode's (`EpisodeParams`, the object the stepper runs on).
+    """
+
+    def __init__(self, method: LearnedMethod, params: EpisodeParams):
         self.method = method
-        self.setup = GameSetup.for_scenario(scenario)
-        self.trust_params = TrustParams.for_scenario(scenario)
+        self.params = params
 
     def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
         """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input.
@@ -113,10 +114,8 @@ class LateralGate:
         if not self.method.uses_game or state.human is None:
             return hint
         lateral = np.zeros(state.road.x.size, dtype=np.int8)
-        accel = np.full(state.road.x.size, np.nan)
-        games = find_lane_change_games(state, cav_index, self.setup)
-        if games is not None:
-            apply_ego_decisions(state, games, solve_games(state, games, self.setup, self._trust(state)), self.setup, accel, lateral)
+        accel = np.full(state.road.x.size, np.nan)  # scratch: only the egos' lateral codes are read
+        play_games(state, cav_index, self.params, accel, lateral, self._trust(state), followers_respond=False)
         return lateral[cav_index].astype(float)
 
     def _trust(self, state: TrafficState):
@@ -143,13 +142,7 @@ class LateralGate:
             human = state.human
             # The game's egos are the CAVs whose policy proposes a change (or must merge).
             gated = replace(state, human=replace(human, lateral=want))
-            games = find_lane_change_games(gated, proposing, self.setup)
-            decision = None
-            if games is not None:
-                decision = solve_games(gated, games, self.setup, self._trust(gated))
-                apply_ego_decisions(gated, games, decision, self.setup, full_accel, lateral)
-                apply_follower_responses(gated, games, decision, self.setup, full_accel, lateral)
-            n_games, n_coop = game_counts(games, decision)
+            n_games, n_coop = play_games(gated, proposing, self.params, full_accel, lateral, self._trust(gated))
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         return Actions(accel=full_accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
@@ -171,9 +164,10 @@ class LearnedController:
         self.method = LEARNED_METHODS[method]
         self.policy = policy
         self.runner = None
+        self.params: EpisodeParams | None = None  # the episode's, from `reset`
         self.decision_interval_s = ScenarioSpec().policy_decision_interval_s
 
-    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
+    def reset(self, seed: int, params: EpisodeParams) -> None:
         from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
         from trustmarl_cli.learn.policy import PolicyRunner  # torch, lazily
 
@@ -181,13 +175,14 @@ class LearnedController:
         self.runner = PolicyRunner.from_checkpoint(path, expect_method=self.method.name,
                                                    expect_layout=OBSERVATION_LAYOUT)
         self.runner.reset(0)
-        self.gate = LateralGate(self.method, scenario)
-        self.decision_interval_s = scenario.policy_decision_interval_s
+        self.params = params
+        self.gate = LateralGate(self.method, params)
+        self.decision_interval_s = params.scenario.policy_decision_interval_s
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
         slots = state.slot[cav_index]
         hint = self.gate.recommend(state, cav_index)
-        obs, mask = agent_observations(state, cav_index, self.method, hint, self.gate.trust_params)
+        obs, mask = agent_observations(state, cav_index, self.method, hint, self.params.trust)
         lateral_idx, accel = self.runner.act(slots, obs, mask)
         return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
@@ -89,7 +89,7 @@ class RuleBasedController:
     def __init__(self) -> None:
         self._entry_time = np.full(0, NEVER)
 
-    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
+    def reset(self, seed: int, params: EpisodeParams) -> None:
         self._entry_time = np.full(0, NEVER)
 
     def _zone_entry_times(self, state: TrafficState, zone: np.ndarray) -> np.ndarray:

@@ -22,16 +22,8 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import (
-    CAV_MAX_DECEL,
-    GameSetup,
-    apply_ego_decisions,
-    apply_follower_responses,
-    find_lane_change_games,
-    game_counts,
-    solve_games,
-)
-from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.control.lane_change_games import play_games
+from trustmarl_cli.control.params import CAV_MAX_DECEL, EpisodeParams
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
@@ -41,7 +33,6 @@ from trustmarl_cli.traffic.human_driver import (
     mergers,
     with_lane_end_obstacle,
 )
-from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import cooperation_factor
 from trustmarl_cli.trust.update import UniformTrust
 
@@ -67,29 +58,22 @@ class TrustSensitiveController:
     """Trust-typed games, trust-scaled headway and trust-gated yielding (ref [59])."""
 
     def __init__(self) -> None:
-        self.reset(0, ScenarioSpec())
+        self.params: EpisodeParams | None = None  # the episode's, from `reset`
 
-    def reset(self, seed: int, scenario: ScenarioSpec) -> None:
-        self.setup = GameSetup.for_scenario(scenario)
-        self.trust_params = TrustParams.for_scenario(scenario)
+    def reset(self, seed: int, params: EpisodeParams) -> None:
+        self.params = params
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
-        p = self.trust_params
+        p = self.params.trust  # T_ij(0), τ and d_s (Table 2)
         trust = state.trust if state.trust is not None else UniformTrust(p.tau, p.initial_trust)
         n = state.road.x.size
         accel = np.full(n, np.nan)
         lateral = np.zeros(n, dtype=np.int8)
-        self._keep_distance(state, trust, cav_index, accel, self.setup.scan_range_m)
+        self._keep_distance(state, trust, cav_index, accel, p.scan_range_m)
         self._yield_to_mergers(state, trust, cav_index, accel)
-        games = find_lane_change_games(state, cav_index, self.setup)
-        decision = None
-        if games is not None:
-            decision = solve_games(state, games, self.setup, trust)
-            apply_ego_decisions(state, games, decision, self.setup, accel, lateral)
-            apply_follower_responses(state, games, decision, self.setup, accel, lateral)
-        n_games, n_coop = game_counts(games, decision)
-        return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
-                       n_cooperative_games=n_coop)
+        played = play_games(state, cav_index, self.params, accel, lateral, trust)  # typed by trust (Eq 19)
+        return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
+                       n_cooperative_games=played.n_cooperative)
 
     @staticmethod
     def _keep_distance(state: TrafficState, trust, cav_index: np.ndarray, accel: np.ndarray,

@@ -12,6 +12,7 @@ import pyarrow as pa
 import trustmarl_cli
 from trustmarl_cli.control import build_controller
 from trustmarl_cli.control.base import Controller
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
 from trustmarl_cli.metrics.zone import RouteGeometry
@@ -50,14 +51,19 @@ class OpenEpisode:
     """A job's episode, set up and running: its stepper, plus what the tables are built from.
 
     Used as a context manager by `run_episode` and by the learners' environment (train/env.py),
-    so both run the same scenario, demand, drivers, recorder and tables.
+    so both run the same scenario, demand, drivers, recorder and tables. `params` is the episode's
+    `EpisodeParams`, the object its controller was reset with (built here from the job's scenario when
+    not given); the stepper runs on it.
     """
 
     def __init__(self, job: JobSpec, wall_budget_s: float | None = None, controller_interval_s: float | None = None,
-                 rewards_every_step: bool = False):
+                 rewards_every_step: bool = False, params: EpisodeParams | None = None):
         self.job = job
         self.started = time.perf_counter()
         scenario = job.scenario
+        if params is not None and params.scenario != scenario:
+            raise ValueError("OpenEpisode: params were built for another scenario than the job's")
+        self.params = params if params is not None else EpisodeParams.for_scenario(scenario)
         net = build_network(scenario.geometry)
         self.lanes = read_lane_geometry(net)
         self.clock = EpisodeClock.for_scenario(scenario, wall_budget_s)
@@ -78,10 +84,13 @@ class OpenEpisode:
         try:
             self.session.__enter__()
             self.stepper = EpisodeStepper(self.session, self.fleet, LaneTable.build(self.lanes), self.recorder,
-                                          self.job.scenario, self.clock, self._controller_interval_s,
+                                          self.params, self.clock, self._controller_interval_s,
                                           self._rewards_every_step)
         except BaseException:
-            self._tmp.cleanup()
+            try:
+                self.session.__exit__(None, None, None)  # libsumo's one simulation is free for the next episode
+            finally:
+                self._tmp.cleanup()
             raise
         return self
 
@@ -121,8 +130,9 @@ def run_episode(job: JobSpec, wall_budget_s: float | None = None) -> dict[str, p
     raises SimulationError, so one runaway job cannot hold a worker forever.
     """
     controller = build_controller(job.method, job.policy)
-    controller.reset(job.seed, job.scenario)
-    episode = OpenEpisode(job, wall_budget_s, getattr(controller, "decision_interval_s", None))
+    params = EpisodeParams.for_scenario(job.scenario)  # once: the controller and the stepper share this object
+    controller.reset(job.seed, params)
+    episode = OpenEpisode(job, wall_budget_s, getattr(controller, "decision_interval_s", None), params=params)
     with episode:
         drive(episode.stepper, controller)
     return episode.tables()

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
@@ -37,7 +38,6 @@ from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
 from trustmarl_cli.sim.session import INVALID_READING, SumoSession
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import RoadState, human_decisions
-from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import AgentRewards, agent_rewards
 from trustmarl_cli.trust.update import pairs_in_scan_range
 
@@ -171,15 +171,19 @@ class _Decision:
 
 
 class EpisodeStepper:
-    """A running episode, advanced decision step by decision step (see the module docstring)."""
+    """A running episode, advanced decision step by decision step (see the module docstring).
+
+    `params` is the episode's `EpisodeParams` (its scenario included), the object the controller was
+    reset with: the trust observer (Eqs 17-18) and the rewards (Eqs 7-13) run on its `trust`.
+    """
 
     def __init__(self, session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
-                 scenario: ScenarioSpec, clock: EpisodeClock, controller_interval_s: float | None = None,
+                 params: EpisodeParams, clock: EpisodeClock, controller_interval_s: float | None = None,
                  rewards_every_step: bool = False):
         self.session, self.fleet, self.lanes, self.recorder = session, fleet, lanes, recorder
-        self.scenario, self.clock = scenario, clock
-        self.trust_params = TrustParams.for_scenario(scenario)
-        self.observer = TrustObserver(fleet.size, self.trust_params, scenario.trust.evidence)
+        self.params, self.clock = params, clock
+        self.scenario = scenario = params.scenario
+        self.observer = TrustObserver(fleet.size, params.trust, scenario.trust.evidence)
         self.totals = TrustTotals(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
                                   interval_s=scenario.detector_period_s)
         self.controller_every = self._controller_every(controller_interval_s)
@@ -319,7 +323,7 @@ class EpisodeStepper:
     def _rewards(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, view, partner: np.ndarray,
                  leader_gap: np.ndarray, counted: bool) -> AgentRewards:
         """Eqs 7-13 for every vehicle of the step (jerk over the last decision interval); totals for CAVs."""
-        p = self.trust_params
+        p = self.params.trust
         jerk_sum, jerk_count = self.recorder.jerk_totals(slots)
         steps = jerk_count - self._prev_jerk_count[slots]
         jerk = np.divide(jerk_sum - self._prev_jerk_sum[slots], steps, out=np.zeros(slots.size), where=steps > 0)

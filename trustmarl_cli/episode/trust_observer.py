@@ -89,7 +89,7 @@ class TrustObserver:
 
     def __init__(self, n_slots: int, params: TrustParams, evidence: TrustEvidenceSpec):
         self.params, self.evidence = params, evidence
-        self.memory = PairMemory(INITIAL_CAPACITY, params.initial_trust)
+        self.memory = PairMemory(INITIAL_CAPACITY, initial_trust=params.initial_trust)
         self._periods = np.array([evidence.target_follower_period_s, 0.0, evidence.close_follower_period_s,
                                   evidence.leader_brake_period_s])
         self._last_judged = np.full((INITIAL_CAPACITY, INITIAL_CAPACITY, len(ROLES)), NEVER)

@@ -63,7 +63,7 @@ def mandatory_payoff(sit: LaneChangeSituation, params: GameParams) -> np.ndarray
     return r
 
 
-def cooperative_payoffs(sit: LaneChangeSituation, params: GameParams = GameParams(),
+def cooperative_payoffs(sit: LaneChangeSituation, params: GameParams,
                         out: Outcomes | None = None) -> np.ndarray:
     """Eq 20: R = γ_eff R_eff + γ_comf R_comf + γ_lc R_lc + γ_mlc R_mlc, (N, 4, 2); -inf where unsafe or infeasible."""
     out = predict_outcomes(sit, params) if out is None else out

@@ -39,7 +39,7 @@ def follower_payoff(sit: LaneChangeSituation, out: Outcomes, params: GameParams)
     return beta0 + params.beta1_s2pm * out.follower_accel_mps2 + params.beta2_spm * dv
 
 
-def noncooperative_payoffs(sit: LaneChangeSituation, params: GameParams = GameParams(),
+def noncooperative_payoffs(sit: LaneChangeSituation, params: GameParams,
                            out: Outcomes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Eq 22 for all Table 1 cells: (P, Q), each (N, 4, 2)."""
     out = predict_outcomes(sit, params) if out is None else out
@@ -75,7 +75,7 @@ def solve_noncooperative(P: np.ndarray, Q: np.ndarray, p: np.ndarray, q: np.ndar
     return ego, follower_best_response(Q, ego)
 
 
-def style_probabilities(trust, params: GameParams = GameParams()) -> tuple[np.ndarray, np.ndarray]:
+def style_probabilities(trust, params: GameParams) -> tuple[np.ndarray, np.ndarray]:
     """(p, q), each (N, 4), for human followers: the style inferred through trust, never the true traits.
 
     Linear blend w = T_ij in [0, 1]: T = 0 gives the aggressive anchors, T = 1 the yielding

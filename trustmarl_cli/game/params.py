@@ -34,7 +34,7 @@ class GameParams:
     """Acceleration of the 'accelerate' strategy and the ego's cap (IDM a, Table 2) [m/s^2]."""
     decel_mps2: float = 1.0
     """Deceleration of the 'decelerate' strategy and the ego's planned cap: the strongest braking a CAV
-    commands (control.lane_change_games.CAV_MAX_DECEL), so plan and execution agree [m/s^2]."""
+    commands (control.params.CAV_MAX_DECEL), so plan and execution agree [m/s^2]."""
     emergency_decel_mps2: float = 4.0
     """Braking forced on a player when the merge turns out unsafe (MOBIL b_safe, Table 2) [m/s^2]."""
     min_gap_m: float = 2.0
@@ -45,8 +45,9 @@ class GameParams:
     """Time to collision a merge must keep, front and rear: the scenario's ttc_conflict_s [s]."""
     v_desired_mps: float = 30.0
     """Desired speed both players aim for (Table 2) [m/s]."""
-    lookahead_m: float = 100.0
-    """A lane's leader closer than this caps the speed of that lane (scan range, Table 2) [m]."""
+    scan_range_m: float = 100.0
+    """d_s: a lane's leader closer than this caps the speed of that lane (scan range, Table 2) [m]. In an
+    episode it is the trust model's d_s, set by `control.params.EpisodeParams.for_scenario`."""
     lane_change_cost: float = 0.1
     """R_lc charged for each discretionary lane change, by ego or follower [-]."""
     urgency_range_m: float = 250.0
@@ -88,7 +89,7 @@ class GameParams:
             if getattr(self, name) < 0.0:
                 problems.append(f"{name}: must be >= 0")
         for name in ("horizon_s", "accel_mps2", "decel_mps2", "emergency_decel_mps2", "v_desired_mps",
-                     "lookahead_m", "urgency_range_m", "min_ttc_s"):
+                     "scan_range_m", "urgency_range_m", "min_ttc_s"):
             if getattr(self, name) <= 0.0:
                 problems.append(f"{name}: must be > 0")
         for name in ("cav_p", "cav_q", "aggressive_p", "aggressive_q", "yielding_p", "yielding_q"):

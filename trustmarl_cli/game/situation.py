@@ -88,8 +88,8 @@ class Outcomes:
 
 
 def lane_speed(front_gap_m, leader_speed_mps, params: GameParams) -> np.ndarray:
-    """Speed a lane allows: the leader's (capped at v_desired) if closer than the lookahead, else v_desired [m/s]."""
-    near = np.asarray(front_gap_m) < params.lookahead_m
+    """Speed a lane allows: the leader's (capped at v_desired) if within the scan range d_s, else v_desired [m/s]."""
+    near = np.asarray(front_gap_m) < params.scan_range_m
     return np.where(near, np.minimum(leader_speed_mps, params.v_desired_mps), params.v_desired_mps)
 
 
@@ -169,7 +169,7 @@ def rear_is_safe(sit: LaneChangeSituation, params: GameParams, a_ego_change, a_f
     return no_follower | ((gap_margin >= 0.0) & (ttc_margin >= 0.0))
 
 
-def predict_outcomes(sit: LaneChangeSituation, params: GameParams = GameParams()) -> Outcomes:
+def predict_outcomes(sit: LaneChangeSituation, params: GameParams) -> Outcomes:
     """Realized accelerations, end speeds and conflicts of all 8 Table 1 strategy pairs, for N pairs at once."""
     h = params.horizon_s
     v_target = lane_speed(sit.target_front_gap_m, sit.target_leader_speed_mps, params)

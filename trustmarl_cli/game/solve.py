@@ -3,6 +3,9 @@
 The game type comes from Eq 19 combined with Section 4.3.1: a cooperative game
 needs a CAV partner that accepts the invitation. Both games are solved for every
 pair (cheap, no branching per pair) and the type picks one answer per row.
+
+τ (Eq 19) and the neutral trust T(0) (Table 2) are arguments, never module constants: an episode
+passes its scenario's values (`control.params.EpisodeParams`).
 """
 
 from __future__ import annotations
@@ -15,10 +18,6 @@ from trustmarl_cli.game.cooperative import cooperative_payoffs, solve_cooperativ
 from trustmarl_cli.game.noncooperative import noncooperative_payoffs, solve_noncooperative, style_probabilities
 from trustmarl_cli.game.params import GameParams
 from trustmarl_cli.game.situation import EGO_CHANGE, LaneChangeSituation, Outcomes, predict_outcomes
-from trustmarl_cli.trust.params import TrustParams
-
-TAU = TrustParams().tau  # τ, game-type threshold of Eq 19 (Table 2) [-]
-NEUTRAL_TRUST = TrustParams().initial_trust  # T(0), used when a method has no trust (Table 2) [-]
 
 
 class GameDecision(NamedTuple):
@@ -34,8 +33,8 @@ class GameDecision(NamedTuple):
     """The predicted outcomes the decision was taken on (planned accelerations, conflicts)."""
 
 
-def game_is_cooperative(trust_ij, partner_is_cav, trust_ji=None, tau: float = TAU) -> np.ndarray:
-    """Eq 19 plus Section 4.3.1: cooperative iff the partner is a CAV, T_ij >= τ and T_ji >= τ.
+def game_is_cooperative(trust_ij, partner_is_cav, trust_ji=None, *, tau: float) -> np.ndarray:
+    """Eq 19 plus Section 4.3.1: cooperative iff the partner is a CAV, T_ij >= τ and T_ji >= τ (τ: Table 2).
 
     T_ji is the partner's trust in the ego (its answer to the invitation); NaN or
     None means not known, and then only T_ij decides. Humans never play cooperatively.
@@ -48,23 +47,23 @@ def game_is_cooperative(trust_ij, partner_is_cav, trust_ji=None, tau: float = TA
     return np.asarray(partner_is_cav, dtype=bool) & (trust_ij >= tau) & accepts
 
 
-def follower_type_probabilities(trust_ij, partner_is_cav,
-                                params: GameParams = GameParams()) -> tuple[np.ndarray, np.ndarray]:
+def follower_type_probabilities(trust_ij, partner_is_cav, params: GameParams) -> tuple[np.ndarray, np.ndarray]:
     """Harsanyi (p, q), each (N, 4): design values for CAVs, the trust-inferred style for humans (Section 4.3.3)."""
     p_human, q_human = style_probabilities(trust_ij, params)
     cav = np.asarray(partner_is_cav, dtype=bool)[:, None]
     return np.where(cav, np.asarray(params.cav_p), p_human), np.where(cav, np.asarray(params.cav_q), q_human)
 
 
-def solve_lane_change_games(sit: LaneChangeSituation, trust_ij, partner_is_cav, trust_ji=None,
-                            params: GameParams = GameParams(), tau: float = TAU,
+def solve_lane_change_games(sit: LaneChangeSituation, trust_ij, partner_is_cav, trust_ji=None, *,
+                            params: GameParams, tau: float,
                             type_probabilities: tuple[np.ndarray, np.ndarray] | None = None) -> GameDecision:
     """Eqs 19-23 for N pairs at once: game type, the ego's lane choice and the follower's response.
 
+    `tau` is τ of Eq 19 (Table 2; the episode's `TrustParams.tau`); `trust_ji` None: not known.
     `type_probabilities` overrides the (p, q) of `follower_type_probabilities`.
     """
     out = predict_outcomes(sit, params)
-    cooperative = game_is_cooperative(trust_ij, partner_is_cav, trust_ji, tau)
+    cooperative = game_is_cooperative(trust_ij, partner_is_cav, trust_ji, tau=tau)
     ego_coop, follower_coop = solve_cooperative(cooperative_payoffs(sit, params, out))
     P, Q = noncooperative_payoffs(sit, params, out)
     p, q = type_probabilities or follower_type_probabilities(trust_ij, partner_is_cav, params)
@@ -73,15 +72,17 @@ def solve_lane_change_games(sit: LaneChangeSituation, trust_ij, partner_is_cav, 
     return GameDecision(ego == EGO_CHANGE, np.where(cooperative, follower_coop, follower_non), cooperative, out)
 
 
-def solve_without_trust(sit: LaneChangeSituation, partner_is_cav,
-                        params: GameParams = GameParams()) -> GameDecision:
+def solve_without_trust(sit: LaneChangeSituation, partner_is_cav, params: GameParams, *, tau: float,
+                        neutral_trust: float) -> GameDecision:
     """The 'Game Theory' ablation (Table 3): cooperative with every CAV, non-cooperative with every human.
 
-    Humans get the type probabilities of a driver at the initial trust T(0) = 0.5.
+    Humans get the type probabilities of a driver at the neutral trust: the episode's initial trust
+    T_ij(0) (Table 2: 0.5 unless the scenario sets `trust.initial_trust`). Every T_ij is 1, so τ
+    (Eq 19) never refuses a CAV; it is passed on all the same, as the episode's.
     """
     n = np.asarray(partner_is_cav).shape[0]
-    neutral = np.full(n, NEUTRAL_TRUST)
+    neutral = np.full(n, float(neutral_trust))
     return solve_lane_change_games(
-        sit, np.ones(n), partner_is_cav, params=params,
+        sit, np.ones(n), partner_is_cav, params=params, tau=tau,
         type_probabilities=follower_type_probabilities(neutral, partner_is_cav, params),
     )

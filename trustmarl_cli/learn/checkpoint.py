@@ -1,18 +1,16 @@
 """Checkpoints: policy checkpoints (network weights + a JSON spec) and training-resume
 checkpoints (plus optimizers, the replay buffer, counters and RNG states).
 
-Files are written atomically (a temporary file in the same folder, then a rename) and read with
-torch's weights-only loader. `checkpoint_hash` is the sha256 of the file bytes, which jobs carry
-so that a changed policy changes the job id. Every problem on load is a one-line
-`CheckpointError` naming the file.
+Files are written atomically (files.atomic_write: a hidden temporary file in the same folder, fsync,
+rename, fsync of the folder) and read with torch's weights-only loader. `checkpoint_hash` is the
+sha256 of the file bytes, which jobs carry so that a changed policy changes the job id. Every
+problem on load is a one-line `CheckpointError` naming the file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +18,7 @@ import torch
 
 import trustmarl_cli
 from trustmarl_cli.errors import CheckpointError
+from trustmarl_cli.files import atomic_write
 from trustmarl_cli.learn.algos import ALGORITHMS, Learner, build_learner
 from trustmarl_cli.learn.config import LearnerConfig, ObservationLayout
 
@@ -62,6 +61,7 @@ class Checkpoint:
     path: Path
     spec: CheckpointSpec
     state: dict  # POLICY: network state dicts; TRAINING: Learner.training_state()
+    progress: dict | None = None  # TRAINING: where the training stood when it was written (train.curriculum.Progress)
 
 
 def _spec_of(learner: Learner, method: str, stage, kind: str) -> CheckpointSpec:
@@ -70,33 +70,26 @@ def _spec_of(learner: Learner, method: str, stage, kind: str) -> CheckpointSpec:
                           code_version=trustmarl_cli.__version__, config=learner.config, kind=kind)
 
 
-def _write_atomic(path: Path, payload: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(path, learner: Learner, *, method: str, stage="1") -> str:
     """Write a policy checkpoint (weights + spec); returns its `checkpoint_hash`."""
     path = Path(path)
     spec = _spec_of(learner, method, stage, POLICY)
-    _write_atomic(path, {"spec": json.dumps(spec.to_dict(), sort_keys=True), "state": learner.state_dict()})
+    payload = {"spec": json.dumps(spec.to_dict(), sort_keys=True), "state": learner.state_dict()}
+    atomic_write(path, lambda handle: torch.save(payload, handle))
     return checkpoint_hash(path)
 
 
-def save_training_state(path, learner: Learner, *, method: str, stage="1") -> str:
-    """Write a training-resume checkpoint (weights, optimizers, buffer, counters, RNG states)."""
+def save_training_state(path, learner: Learner, *, method: str, stage="1", progress: dict | None = None) -> str:
+    """Write a training-resume checkpoint (weights, optimizers, buffer, counters, RNG states).
+
+    `progress` goes into the same file: the state and where the training stood then are one commit
+    point, so a crash between two writes can never pair a state with another episode's progress.
+    """
     path = Path(path)
     spec = _spec_of(learner, method, stage, TRAINING)
-    _write_atomic(path, {"spec": json.dumps(spec.to_dict(), sort_keys=True), "state": learner.training_state()})
+    payload = {"spec": json.dumps(spec.to_dict(), sort_keys=True), "state": learner.training_state(),
+               "progress": json.dumps(progress, sort_keys=True)}
+    atomic_write(path, lambda handle: torch.save(payload, handle))
     return checkpoint_hash(path)
 
 
@@ -120,6 +113,7 @@ def load_checkpoint(path, expect_method: str | None = None, expect_layout: Obser
         payload = torch.load(path, map_location="cpu", weights_only=True)
         spec = CheckpointSpec.from_dict(json.loads(payload["spec"]))
         state = payload["state"]
+        progress = json.loads(payload["progress"]) if "progress" in payload else None
         if not isinstance(state, dict):
             raise TypeError("state is not a dict")
     except Exception as exc:  # torch, zip, pickle, JSON and key errors alike: the file is not usable
@@ -139,7 +133,7 @@ def load_checkpoint(path, expect_method: str | None = None, expect_layout: Obser
     if expect_algorithm is not None and spec.algorithm != expect_algorithm:
         raise CheckpointError(f"checkpoint {path}: trained with algorithm '{spec.algorithm}', "
                               f"not '{expect_algorithm}'")
-    return Checkpoint(path, spec, state)
+    return Checkpoint(path, spec, state, progress)
 
 
 def learner_from_checkpoint(checkpoint: Checkpoint) -> Learner:

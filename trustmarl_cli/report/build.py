@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from trustmarl_cli.errors import OutputError
+from trustmarl_cli.errors import OutputError, ResultsError
 from trustmarl_cli.report import paper
 from trustmarl_cli.report.document import Block, Bullets, Heading, Image, Para, render_html, render_markdown, table
 from trustmarl_cli.report.figures import (
@@ -105,7 +105,7 @@ def build_report(
     out_dir = Path(out_dir)
     warnings: list[str] = []
     results = load_results(dirs, warnings_out=warnings)
-    train = load_training([*training_files(dirs), *map(Path, training)], warnings_out=warnings)
+    train = load_training(training_files([*dirs, *map(Path, training)]), warnings_out=warnings)
     episodes = with_conflict_rate(results.episodes)
     flows, trust, timespace = (results.tables[name] for name in ("flows", "trust", "timespace"))
     methods = sorted(episodes["method"].unique())
@@ -166,6 +166,29 @@ def build_report(
     report = out_dir / REPORT_MD
     report.write_text(render_markdown(blocks), encoding="utf-8")
     (out_dir / REPORT_HTML).write_text(render_html(blocks, out_dir, "Trust-MARL results report"), encoding="utf-8")
+    return report
+
+
+def build_training_report(paths: Sequence[Path], out_dir: Path, *, level: float = CI_LEVEL) -> Path:
+    """The report of training folders (`trustmarl train`) and curve files alone: Figure 4 and its table."""
+    paths = [Path(p) for p in paths]
+    out_dir = Path(out_dir)
+    warnings: list[str] = []
+    train = load_training(training_files(paths), warnings_out=warnings)
+    if train is None:
+        raise ResultsError(f"{', '.join(map(str, paths))}: no readable training curves "
+                           "(runs/**/training.parquet or training.parquet)")
+    _make_dir(out_dir)
+    blocks: list[Block] = [
+        Heading("Trust-MARL training report", 1),
+        Para("Sources: " + ", ".join(f"`{p}`" for p in paths)),
+        Para(f"{train.groupby(['algorithm', 'method', 'seed']).ngroups} trainings, {len(train)} training episodes."),
+        *_warnings_section(warnings),
+        *_training_section(train, level, out_dir),
+    ]
+    report = out_dir / REPORT_MD
+    report.write_text(render_markdown(blocks), encoding="utf-8")
+    (out_dir / REPORT_HTML).write_text(render_html(blocks, out_dir, "Trust-MARL training report"), encoding="utf-8")
     return report
 
 

@@ -262,12 +262,28 @@ def job_geometry(results_dirs: Sequence[Path], job_id: str) -> dict | None:
 TRAINING_DIR = "training"
 
 
+TRAINING_RUNS_DIR = "runs"  # a training matrix's folder: runs/<method>/<algorithm>/seed<s>-<job_id>/ (train/jobs.py)
+TRAINING_CURVES = "training.parquet"  # the curve file of one training
+
+
+def is_training_folder(path: Path) -> bool:
+    """A folder written by `trustmarl train`: a matrix's (runs/) or one training's (progress.json)."""
+    path = Path(path)
+    return (path / TRAINING_RUNS_DIR).is_dir() or (path / TRAINING_CURVES).is_file()
+
+
 def training_files(paths: Sequence[Path]) -> list[Path]:
-    """Training-curve files: `*.parquet` under each results folder's `training/`, plus files given directly."""
+    """Training-curve files: each training folder's curves, `*.parquet` under each results folder's
+    `training/`, plus files given directly."""
     found: list[Path] = []
     for path in map(Path, paths):
         if path.is_file():
             found.append(path)
+        elif (path / TRAINING_RUNS_DIR).is_dir():
+            found += sorted(p for p in (path / TRAINING_RUNS_DIR).rglob(TRAINING_CURVES)
+                            if not any(part.startswith((".", "_")) for part in p.relative_to(path).parts))
+        elif (path / TRAINING_CURVES).is_file():
+            found.append(path / TRAINING_CURVES)
         elif (path / TRAINING_DIR).is_dir():
             found += sorted(p for p in (path / TRAINING_DIR).rglob("*.parquet")
                             if not any(part.startswith((".", "_")) for part in p.relative_to(path).parts))

@@ -87,6 +87,8 @@ class EpisodeJobs:
         return store.is_complete(out_dir, job)
 
     def execute(self, job: JobSpec, out_dir: Path, wall_budget_s: float | None) -> None:
+        # What a killed attempt left (it died with its run or its worker): this attempt is the job's only writer.
+        store.remove_partial_files(out_dir, job)
         store.write_job_spec(out_dir, job)
         run_episode = self.episode_fn if self.episode_fn is not None else _default_episode_fn()
         store.write_job_tables(out_dir, job, run_episode(job, wall_budget_s=wall_budget_s))

@@ -1,14 +1,18 @@
 """Where jobs run: a local pool (loky) or a Dask cluster, and Ctrl-C handling around them.
 
 Either pool reports one outcome per submitted job, so a worker that dies
-(segfault, SIGKILL, out of memory) fails only the job it was running. The
-choices are argued in docs/decisions/scaleout.md.
+(segfault, SIGKILL, out of memory) fails only the job it was running. A local
+worker dies with the run that started it, however that run ends (SIGKILL
+included): `_die_with_parent`. The choices are argued in docs/decisions/scaleout.md.
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
 import re
 import signal
+import sys
 import threading
 import time
 import traceback as traceback_module
@@ -41,6 +45,8 @@ Backend = Literal["loky", "dask"]
 POLL_S = 0.5  # how often the local pool looks at its deadlines [s]
 CONNECT_TIMEOUT_S = 20.0  # how long to try reaching a Dask scheduler [s]
 WORKER_WAIT_S = 60.0  # how long to wait for the first Dask worker to join [s]
+PARENT_POLL_S = 0.5  # how often a worker without the parent-death signal looks for its run [s]
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 # Dask settings for worker processes, applied when they start (env vars or dask.config before
@@ -80,13 +86,55 @@ class Pool(Protocol):
 _EXIT_CODES = re.compile(r"exit codes of the workers are \{([^}]*)\}")
 
 
+def _die_with_parent(parent_pid: int) -> None:
+    """loky worker initializer: the worker is killed as soon as the run that started it dies.
+
+    A killed run (SIGKILL, OOM killer) cannot stop its workers, and loky workers
+    notice only between jobs, so they would finish their episodes, each holding
+    its memory, beside the next run on the folder. On Linux the kernel sends the
+    worker SIGKILL when its parent exits (PR_SET_PDEATHSIG; loky workers are
+    direct children of the run). The signal follows the parent *thread*: workers
+    are started by the thread that submits (or by loky's manager thread after a
+    worker restart), which lives as long as the pool. Elsewhere a daemon thread
+    polls `os.getppid()`, which changes when the parent dies (docs/decisions/scaleout.md).
+    A run that died before the signal was armed is caught by the check of the parent pid.
+    """
+    if not _arm_parent_death_signal():
+        _watch_parent(parent_pid)
+    if os.getppid() != parent_pid:  # the run died before the worker got here
+        os._exit(1)
+
+
+def _arm_parent_death_signal() -> bool:
+    """Ask Linux to SIGKILL this process when its parent exits; False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        zero = ctypes.c_ulong(0)
+        return libc.prctl(PR_SET_PDEATHSIG, ctypes.c_ulong(signal.SIGKILL), zero, zero, zero) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Exit once the parent is gone (the fallback: a thread that polls every PARENT_POLL_S)."""
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="trustmarl-parent-watch", daemon=True).start()
+
+
 class LokyPool:
     """One single-process loky executor per slot, so a broken executor names exactly one job.
 
     A loky (or concurrent.futures) pool whose worker dies marks every pending
     future broken; with one process per executor the only pending future is
     the job that killed it. A broken slot is replaced by a fresh executor and
-    the run goes on. Workers are reused from job to job.
+    the run goes on. Workers are reused from job to job, and die with the run
+    that started them (`_die_with_parent`).
     """
 
     def __init__(self, n_workers: int, setup: PoolSetup) -> None:
@@ -102,7 +150,8 @@ class LokyPool:
         if self._executors[slot] is None:
             from joblib.externals.loky import ProcessPoolExecutor
 
-            self._executors[slot] = ProcessPoolExecutor(max_workers=1)
+            self._executors[slot] = ProcessPoolExecutor(max_workers=1, initializer=_die_with_parent,
+                                                        initargs=(os.getpid(),))
         return self._executors[slot]
 
     def _discard(self, slot: int) -> None:

@@ -7,8 +7,9 @@ Layout under the output directory DIR:
     DIR/_failures/<job_id>.json    the last failure of a job; removed when it succeeds
     DIR/_quarantine/<job_id>/<timestamp>/...   damaged files a rerun moved aside (never deleted)
 
-Every file is published atomically (hidden temporary file in the same folder,
-fsync, rename), so a reader or a rerun never sees a half-written file. The
+Every file is published atomically (files.atomic_write: hidden temporary file in
+the same folder, fsync, rename, fsync of the folder), so a reader or a rerun
+never sees a half-written file. The
 `episodes` file of a job is published last; its footer records the row count
 of every table of the job. A job is finished only when its four required files
 (and each optional table its episodes footer records, metrics/schema.py
@@ -23,18 +24,18 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import uuid
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import BinaryIO, Literal
+from typing import Literal
 
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from trustmarl_cli.errors import OutputError, first_line
+from trustmarl_cli.errors import OutputError, first_line, names_listed
+from trustmarl_cli.files import atomic_write, fsync_dir, remove_temps
 from trustmarl_cli.metrics.schema import OPTIONAL_TABLES, PARTITION_SCHEMA, REQUIRED_TABLES, TABLE_SCHEMAS
 from trustmarl_cli.spec.models import JobSpec
 
@@ -301,71 +302,12 @@ def quarantine(out_dir: Path, job_id: str, paths: Iterable[Path], *, stamp: str 
         target = target_dir / Path(path).relative_to(out_dir)
         target.parent.mkdir(parents=True, exist_ok=True)
         os.rename(path, target)
-        _fsync_dir(target.parent)
-        _fsync_dir(Path(path).parent)
+        fsync_dir(target.parent)
+        fsync_dir(Path(path).parent)
     return target_dir
 
 
-# ---------------------------------------------------------------- atomic files
-
-
-def _fsync_dir(directory: Path) -> None:
-    """Make a rename durable; some filesystems cannot fsync a folder, which is harmless."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _temp_prefix(path: Path) -> str:
-    return f".{path.name}."
-
-
-def _publish_atomic(path: Path, write: Callable[[BinaryIO], None], *, exclusive: bool = False) -> None:
-    """Write through a hidden temporary file in the same folder, fsync, then rename into place.
-
-    With `exclusive`, an existing file is never replaced (a hard link fails if the
-    name exists), so a finished job's marker cannot be overwritten even by a
-    concurrent writer; filesystems without hard links fall back to a checked rename.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{_temp_prefix(path)}{uuid.uuid4().hex}.tmp")
-    try:
-        with open(tmp, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        if exclusive:
-            _link_or_rename(tmp, path)
-        else:
-            os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    _fsync_dir(path.parent)
-
-
-def _link_or_rename(tmp: Path, path: Path) -> None:
-    try:
-        os.link(tmp, path)
-    except FileExistsError:
-        raise OutputError(f"{path}: already exists; a finished job is never overwritten") from None
-    except OSError:
-        if path.exists():
-            raise OutputError(f"{path}: already exists; a finished job is never overwritten") from None
-        os.replace(tmp, path)
-
-
-def _remove_stale_temps(directory: Path, path: Path) -> None:
-    """Drop temporary files an earlier, killed attempt of the same job left behind."""
-    if directory.is_dir():
-        for stale in directory.glob(f"{_temp_prefix(path)}*.tmp"):
-            stale.unlink(missing_ok=True)
+# ---------------------------------------------------------------- partial files (files.atomic_write's temporaries)
 
 
 def remove_partial_files(out_dir: Path, job: JobSpec) -> None:
@@ -374,15 +316,14 @@ def remove_partial_files(out_dir: Path, job: JobSpec) -> None:
     Call it only when no worker is writing the job any more; published files are never touched.
     """
     for table in TABLE_SCHEMAS:
-        path = table_path(out_dir, table, job)
-        _remove_stale_temps(path.parent, path)
+        remove_temps(table_path(out_dir, table, job))
     for path in (job_spec_path(out_dir, job.job_id), failure_path(out_dir, job.job_id)):
-        _remove_stale_temps(path.parent, path)
+        remove_temps(path)
 
 
 def _write_json(path: Path, payload: Mapping[str, object], *, exclusive: bool = False) -> None:
     data = (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode()
-    _publish_atomic(path, lambda handle: handle.write(data), exclusive=exclusive)
+    atomic_write(path, lambda handle: handle.write(data), exclusive=exclusive)
 
 
 # ---------------------------------------------------------------- tables
@@ -429,11 +370,9 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
     written: dict[str, Path] = {}
     for name in order:
         path = table_path(out_dir, name, job)
-        _remove_stale_temps(path.parent, path)
+        remove_temps(path)
         table = conformed[name]
-        _publish_atomic(
-            path, lambda handle, table=table: pq.write_table(table, handle), exclusive=name == MARKER_TABLE
-        )
+        atomic_write(path, lambda handle, table=table: pq.write_table(table, handle), exclusive=name == MARKER_TABLE)
         written[name] = path
     return written
 

@@ -1,8 +1,9 @@
 """The libsumo simulation handle: start, step, read state into arrays, apply commands.
 
 libsumo allows one simulation per process (a second start silently replaces
-the first), so a session is a context manager that always closes. State is
-read with direct getters, the cheapest measured way (docs: sumo-facts).
+the first), so a session is a context manager that always closes, and refuses
+to start while another simulation is live in the process. State is read with
+direct getters, the cheapest measured way (docs: sumo-facts).
 """
 
 from __future__ import annotations
@@ -22,6 +23,11 @@ SAFE_SPEED_MODE = 31
 # libsumo's INVALID_DOUBLE_VALUE: what a getter returns where SUMO has no value, e.g. the acceleration of a
 # vehicle in a collision or being teleported. At or below it a reading is no measurement.
 INVALID_READING = -1073741824.0
+# Why a second session cannot start, and what to do instead (docs/decisions/learning.md).
+ONE_SIMULATION_PER_PROCESS = (
+    "libsumo runs one simulation per process and this process already has one live: close that env or "
+    "episode first, or run each env in its own process (e.g. a subprocess vector env)"
+)
 
 
 class SumoSession:
@@ -42,6 +48,10 @@ class SumoSession:
         self._open = False
 
     def __enter__(self) -> SumoSession:
+        # libsumo's own process-global state says whether a simulation is live: starting another would
+        # silently take it over from whoever drives it (a second env, say), so refuse instead.
+        if self._sumo.simulation.isLoaded():
+            raise SimulationError(ONE_SIMULATION_PER_PROCESS)
         try:
             self._sumo.start(self._args)
         except Exception as exc:  # libsumo raises its own unpicklable types

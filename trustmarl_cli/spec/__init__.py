@@ -1,6 +1,6 @@
 """Validated experiment specifications (pydantic, frozen, extra="forbid")."""
 
-from trustmarl_cli.spec.load import load_matrix
+from trustmarl_cli.spec.load import load_matrix, load_training_matrix
 from trustmarl_cli.spec.models import (
     DriverPopulationSpec,
     DriverStyleSpec,
@@ -18,4 +18,5 @@ __all__ = [
     "MatrixSpec",
     "ScenarioSpec",
     "load_matrix",
+    "load_training_matrix",
 ]

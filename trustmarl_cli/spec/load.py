@@ -9,6 +9,7 @@ from pydantic import ValidationError
 
 from trustmarl_cli.errors import SpecError
 from trustmarl_cli.spec.models import MatrixSpec
+from trustmarl_cli.spec.training import TrainMatrixSpec
 
 
 def _field_path(location: tuple) -> str:
@@ -20,7 +21,16 @@ def _field_path(location: tuple) -> str:
 
 
 def load_matrix(path: Path) -> MatrixSpec:
-    """Load and validate; raise SpecError with one line per problem, each naming its field."""
+    """Load and validate an experiment matrix; raise SpecError with one line naming each bad field."""
+    return _load(path, MatrixSpec)
+
+
+def load_training_matrix(path: Path) -> TrainMatrixSpec:
+    """Load and validate a training matrix; raise SpecError with one line naming each bad field."""
+    return _load(path, TrainMatrixSpec)
+
+
+def _load(path: Path, model):
     if not path.is_file():
         raise SpecError(f"{path}: matrix file not found")
     try:
@@ -32,7 +42,7 @@ def load_matrix(path: Path) -> MatrixSpec:
     if not isinstance(raw, dict):
         raise SpecError(f"{path}: the matrix must be a mapping of keys, got {type(raw).__name__}")
     try:
-        return MatrixSpec.model_validate(raw)
+        return model.model_validate(raw)
     except ValidationError as exc:
         problems = [f"{_field_path(err['loc'])}: {err['msg']}" for err in exc.errors()]
         raise SpecError(f"{path}: " + "; ".join(problems)) from None

@@ -5,7 +5,7 @@ Stages (Section 5.2): 1: 300 veh/h, 100 % CAV; 2: 300 veh/h, 70 %; 3: 600 veh/h,
 compositions. `--stage N` runs one stage starting from the previous stage's checkpoint;
 `curriculum` runs them all in order.
 
-Training episodes are short SUMO episodes on a shorter corridor (`TrainingSetup`), each with
+Training episodes are short SUMO episodes on a shorter corridor (`spec.training.TrainingEpisodeSpec`), each with
 its own seed drawn from the training seed. The output folder holds:
 - `policy.pt`: the latest policy checkpoint (weights + JSON spec), and `stage<N>.pt` per stage;
 - `training_state.pt`: everything needed to resume (weights, optimizers, replay, RNG states);
@@ -18,7 +18,6 @@ same seed and steps give the same checkpoint whether or not the run was interrup
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -27,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from trustmarl_cli.errors import CheckpointError, SpecError
+from trustmarl_cli.files import atomic_write
+from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec
 
 STAGES = ("1", "2", "3", "4", "5")
 STAGE_CELLS = {  # (density veh/h, CAV penetration %) per stage; stage 5 draws its cells
@@ -41,35 +42,37 @@ EPISODE_SEED_STRIDE = 100_000  # episode seeds: training seed * stride + stage *
 
 
 @dataclass(frozen=True)
-class TrainingSetup:
-    """The short episodes training runs on (ours; docs/decisions/learning.md)."""
+class TrainingRun:
+    """A training job (`spec.training.TrainJobSpec`) and the folder it trains in."""
 
-    mainline_length_m: float = 3_000.0
-    """A 3 km corridor: the merge and 1.2 km of approach, so episodes are minutes, not hours [m]."""
-    merge_position_m: float = 1_200.0
-    """Start of the acceleration lane [m]."""
-    warmup_s: float = 60.0
-    """Simulated time before the episode's collection window (agents act from the start) [s]."""
-    duration_s: float = 240.0
-    """Collection window; the episode ends when it does (no drain) [s]."""
-    decision_interval_s: float = 0.1
-    """The policy's decision interval (10 Hz, the paper's rate) [s]."""
-
-
-@dataclass(frozen=True)
-class TrainSpec:
-    method: str
-    algorithm: str = "masac"
-    stage: str = "curriculum"  # "curriculum" or one of STAGES
-    seed: int = 0
-    steps: int = 20_000  # decision steps per stage
-    out: Path = Path("policies/trust-marl")
+    job: TrainJobSpec
+    out: Path
     checkpoint_every: int = 1  # episodes between checkpoints
-    setup: TrainingSetup = field(default_factory=TrainingSetup)
-    learner_config: object | None = None  # learn.config.LearnerConfig; None: its defaults (Table 2 and ours)
+
+    @property
+    def method(self) -> str:
+        return self.job.method
+
+    @property
+    def algorithm(self) -> str:
+        return self.job.algorithm
+
+    @property
+    def seed(self) -> int:
+        return self.job.seed
+
+    @property
+    def steps(self) -> int:
+        return self.job.steps
 
     def stages(self) -> tuple[str, ...]:
-        return STAGES if self.stage == "curriculum" else (self.stage,)
+        return STAGES if self.job.stage == "curriculum" else (self.job.stage,)
+
+    def learner_config(self):
+        """The job's `LearnerConfig`: its defaults with the job's overrides."""
+        from trustmarl_cli.learn.config import LearnerConfig
+
+        return LearnerConfig(**self.job.learner.values())
 
 
 @dataclass
@@ -83,9 +86,10 @@ class Progress:
     episode: int = 0  # episodes finished in this stage
     stage_steps: int = 0  # decision steps in this stage
     done_stages: list[str] = field(default_factory=list)
+    total_episodes: int = 0  # episodes finished over all stages (the progress bar's count)
 
 
-def _scenario(setup: TrainingSetup):
+def _scenario(setup: TrainingEpisodeSpec):
     from trustmarl_cli.spec.models import GeometrySpec, ScenarioSpec
 
     return ScenarioSpec(
@@ -113,9 +117,8 @@ def _paths(out: Path) -> dict[str, Path]:
 
 
 def _write_json_atomic(path: Path, payload: dict) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    data = json.dumps(payload, indent=1, sort_keys=True).encode()
+    atomic_write(path, lambda handle: handle.write(data))
 
 
 def _append_curves(path: Path, rows: list[dict]) -> None:
@@ -125,12 +128,10 @@ def _append_curves(path: Path, rows: list[dict]) -> None:
     if path.exists():  # an episode repeated after an interruption replaces its earlier row
         frame = pd.concat([pd.read_parquet(path), frame], ignore_index=True)
         frame = frame.drop_duplicates(subset=["stage", "episode"], keep="last")
-    tmp = path.with_suffix(".parquet.tmp")
-    frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    atomic_write(path, lambda handle: frame.to_parquet(handle, index=False))
 
 
-def _previous_stage_policy(spec: TrainSpec, stage: str) -> Path | None:
+def _previous_stage_policy(spec: TrainingRun, stage: str) -> Path | None:
     index = STAGES.index(stage)
     if index == 0:
         return None
@@ -141,7 +142,7 @@ def _previous_stage_policy(spec: TrainSpec, stage: str) -> Path | None:
     return previous
 
 
-def _learner_for(spec: TrainSpec, stage: str, progress: Progress):
+def _learner_for(spec: TrainingRun, stage: str, progress: Progress):
     """Resume from training_state.pt, else start from the previous stage's policy, else from scratch."""
     from trustmarl_cli.learn.algos import build_learner
     from trustmarl_cli.learn.checkpoint import TRAINING, learner_from_checkpoint, load_checkpoint
@@ -152,7 +153,7 @@ def _learner_for(spec: TrainSpec, stage: str, progress: Progress):
         ckpt = load_checkpoint(paths["state"], expect_method=spec.method, expect_layout=OBSERVATION_LAYOUT,
                                expect_algorithm=spec.algorithm, kind=TRAINING)
         return learner_from_checkpoint(ckpt)
-    learner = build_learner(spec.algorithm, OBSERVATION_LAYOUT, spec.learner_config,
+    learner = build_learner(spec.algorithm, OBSERVATION_LAYOUT, spec.learner_config(),
                             seed=spec.seed * 10 + STAGES.index(stage))
     previous = _previous_stage_policy(spec, stage)
     if previous is not None:
@@ -162,14 +163,35 @@ def _learner_for(spec: TrainSpec, stage: str, progress: Progress):
     return learner
 
 
-def _load_progress(spec: TrainSpec) -> Progress:
-    path = _paths(spec.out)["progress"]
-    if not path.is_file():
-        return Progress(spec.method, spec.algorithm, spec.seed, spec.stages()[0])
+def read_progress(path: Path) -> Progress | None:
+    """A training's progress.json, or None when there is none yet; CheckpointError when unreadable."""
     try:
-        progress = Progress(**json.loads(path.read_text()))
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    try:
+        return Progress(**json.loads(text))
     except (ValueError, TypeError) as exc:
         raise CheckpointError(f"{path}: unreadable training progress ({exc})") from None
+
+
+def _load_progress(spec: TrainingRun) -> Progress:
+    """progress.json, unless the training state holds a later one (a crash came between the two writes)."""
+    paths = _paths(spec.out)
+    progress = read_progress(paths["progress"])
+    if progress is not None and paths["state"].is_file() and progress.stage not in progress.done_stages:
+        from trustmarl_cli.learn.checkpoint import TRAINING, load_checkpoint
+
+        saved = load_checkpoint(paths["state"], kind=TRAINING).progress
+        if saved is not None and saved["stage"] == progress.stage and saved["episode"] > progress.episode:
+            progress = Progress(**saved)
+    elif progress is None and paths["state"].is_file():
+        from trustmarl_cli.learn.checkpoint import TRAINING, load_checkpoint
+
+        saved = load_checkpoint(paths["state"], kind=TRAINING).progress
+        progress = Progress(**saved) if saved is not None else None
+    if progress is None:
+        return Progress(spec.method, spec.algorithm, spec.seed, spec.stages()[0])
     if (progress.method, progress.algorithm, progress.seed) != (spec.method, spec.algorithm, spec.seed):
         raise SpecError(f"--out {spec.out}: holds a training of {progress.method}/{progress.algorithm} seed "
                         f"{progress.seed}, not {spec.method}/{spec.algorithm} seed {spec.seed}; choose another --out")
@@ -177,7 +199,18 @@ def _load_progress(spec: TrainSpec) -> Progress:
 
 
 def run_training_episode(env, learner, hidden: dict) -> dict[str, float]:
-    """One SUMO episode of acting, storing and updating; returns the episode's statistics."""
+    """One SUMO episode of acting, storing and updating; returns the episode's statistics.
+
+    The env is closed however the episode ends: libsumo holds one simulation per process, and a
+    simulation left open would refuse the next episode's start.
+    """
+    try:
+        return _training_episode(env, learner, hidden)
+    finally:
+        env.close()
+
+
+def _training_episode(env, learner, hidden: dict) -> dict[str, float]:
     import torch
 
     from trustmarl_cli.learn.replay import AgentSteps
@@ -208,7 +241,6 @@ def run_training_episode(env, learner, hidden: dict) -> dict[str, float]:
             updates += 1
         decision = following
     learner.end_episode()
-    env.close()
     stats = {f"mean_{k}": v / updates for k, v in sums.items()} if updates else {}
     stats.update({"episode_reward": total / max(count, 1), "agent_steps": float(count), "updates_in_episode": updates})
     return stats
@@ -224,7 +256,7 @@ def _trust_stats(env) -> dict[str, float]:
     return out
 
 
-def train(spec: TrainSpec, on_episode: Callable[[dict], None] | None = None) -> Progress:
+def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -> Progress:
     """Run (or resume) the training `spec` asks for; returns where it ended."""
     import torch
 
@@ -237,12 +269,13 @@ def train(spec: TrainSpec, on_episode: Callable[[dict], None] | None = None) -> 
     spec.out.mkdir(parents=True, exist_ok=True)
     paths = _paths(spec.out)
     progress = _load_progress(spec)
-    scenario = _scenario(spec.setup)
+    scenario = _scenario(spec.job.episode)
     for stage in spec.stages():
         if stage in progress.done_stages:
             continue
         if progress.stage != stage:
-            progress = Progress(spec.method, spec.algorithm, spec.seed, stage, done_stages=progress.done_stages)
+            progress = Progress(spec.method, spec.algorithm, spec.seed, stage, done_stages=progress.done_stages,
+                                total_episodes=progress.total_episodes)
         learner = _learner_for(spec, stage, progress)
         while progress.stage_steps < spec.steps:
             density, penetration, episode_seed = episode_cell(stage, spec.seed, progress.episode)
@@ -253,15 +286,17 @@ def train(spec: TrainSpec, on_episode: Callable[[dict], None] | None = None) -> 
             before = learner.env_steps
             stats = run_training_episode(env, learner, {})
             progress.episode += 1
+            progress.total_episodes += 1
             progress.stage_steps += learner.env_steps - before
-            row = {"method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
+            row = {"job_id": spec.job.job_id, "method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
                    "episode": progress.episode, "density": density, "penetration": penetration,
                    "env_steps": learner.env_steps, "stage_steps": progress.stage_steps, "updates": learner.updates,
                    "wall_s": time.perf_counter() - started, **stats, **_trust_stats(env)}
             _append_curves(paths["curves"], [row])
             if progress.episode % spec.checkpoint_every == 0 or progress.stage_steps >= spec.steps:
                 save_checkpoint(paths["policy"], learner, method=spec.method, stage=stage)
-                save_training_state(paths["state"], learner, method=spec.method, stage=stage)
+                save_training_state(paths["state"], learner, method=spec.method, stage=stage,
+                                    progress=asdict(progress))
                 _write_json_atomic(paths["progress"], asdict(progress))
             if on_episode is not None:
                 on_episode({**row, "target_steps": spec.steps})

@@ -17,10 +17,15 @@ tables as `trustmarl run`, never a second episode loop.
 
 `ArrayEnv` is the same episode as arrays for the trainer (no per-agent dicts);
 `MergingParallelEnv` is the PettingZoo API on top of it.
+
+`reset(seed)` replaces the job's seed (None keeps it), so one seed is one trajectory. libsumo runs one
+simulation per process: while one env's episode is live, another env's reset raises SimulationError
+(`sim.session`); run several envs in their own processes, e.g. a subprocess vector env.
 """
 
 from __future__ import annotations
 
+import operator
 from contextlib import ExitStack
 from dataclasses import dataclass
 
@@ -29,12 +34,12 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
+from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_lateral_codes
 from trustmarl_cli.episode.loop import OpenEpisode, plan_job_demand
 from trustmarl_cli.episode.stepper import EpisodeClock
 from trustmarl_cli.spec import JobSpec
-from trustmarl_cli.trust.params import TrustParams
 
 
 @dataclass(frozen=True)
@@ -58,8 +63,8 @@ class ArrayEnv:
         self.job = job
         self.method = LEARNED_METHODS[job.method]
         self.max_neighbours = max_neighbours
-        self.params = TrustParams.for_scenario(job.scenario)
-        self.gate = LateralGate(self.method, job.scenario)
+        self.params: EpisodeParams | None = None  # the episode's, built in `reset`
+        self.gate: LateralGate | None = None
         self._stack: ExitStack | None = None
         self.episode: OpenEpisode | None = None
         self._state = None
@@ -67,12 +72,21 @@ class ArrayEnv:
         self.collisions_seen = 0
 
     # ------------------------------------------------------------------ lifecycle
-    def reset(self) -> Decision:
+    def reset(self, seed: int | None = None) -> Decision:
+        """Start the job's episode afresh, closing the last one; return its first decision.
+
+        `seed` replaces the job's seed (so its demand, drivers, SUMO's own draws and job_id follow it);
+        None keeps the current one (PettingZoo's convention), so a reset without a seed repeats the episode.
+        """
+        if seed is not None:  # validated as any job's seed (0 to 2**31 - 1); the nested specs are reused as they are
+            self.job = JobSpec.model_validate({**dict(self.job), "seed": operator.index(seed)})
         self.close()
+        self.params = EpisodeParams.for_scenario(self.job.scenario)  # once per episode: gate and stepper share it
+        self.gate = LateralGate(self.method, self.params)
         self._stack = ExitStack()
         self.episode = self._stack.enter_context(
             OpenEpisode(self.job, controller_interval_s=self.job.scenario.policy_decision_interval_s,
-                        rewards_every_step=True))
+                        rewards_every_step=True, params=self.params))
         return self._next_decision()
 
     def close(self) -> None:
@@ -108,12 +122,12 @@ class ArrayEnv:
 
     def _decision(self, state, cav_index: np.ndarray) -> Decision:
         hint = self.gate.recommend(state, cav_index)
-        obs, mask = agent_observations(state, cav_index, self.method, hint, self.params)
+        obs, mask = agent_observations(state, cav_index, self.method, hint, self.params.trust)
         if self.method.cooperative:
             neighbours = critic_neighbours(state.road.x[cav_index], self.params.scan_range_m, self.max_neighbours)
         else:  # independent learners (ref [58]): no neighbour enters the critic
             neighbours = np.full((cav_index.size, self.max_neighbours), -1, dtype=np.int64)
-        reward = method_rewards(self.method, state.rewards, cav_index, self.params)
+        reward = method_rewards(self.method, state.rewards, cav_index, self.params.trust)
         return Decision(state.slot[cav_index], obs, mask, neighbours, reward, hint)
 
     def step(self, lateral_idx: np.ndarray, accel: np.ndarray) -> Decision:
@@ -125,6 +139,11 @@ class ArrayEnv:
                                     np.asarray(accel, dtype=float))
         self.episode.stepper.apply(actions)
         return self._next_decision()
+
+
+def _cav_names(plan) -> list[str]:
+    """The agent of every CAV a demand plan holds, named by its fleet slot."""
+    return [f"cav_{slot}" for slot in np.flatnonzero(plan.is_cav)]
 
 
 class MergingParallelEnv(ParallelEnv):
@@ -143,7 +162,7 @@ class MergingParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._decision: Decision | None = None
         plan = plan_job_demand(job, EpisodeClock.for_scenario(job.scenario, None).hard_end_s)  # the episode's own plan
-        self.possible_agents = [f"cav_{slot}" for slot in np.flatnonzero(plan.is_cav)]
+        self.possible_agents = _cav_names(plan)
 
     def observation_space(self, agent):
         return self._observation_space
@@ -159,7 +178,9 @@ class MergingParallelEnv(ParallelEnv):
         return names, obs, infos
 
     def reset(self, seed=None, options=None):
-        decision = self._env.reset()
+        """Start an episode with the job's seed replaced by `seed` (None: keep the current one)."""
+        decision = self._env.reset(seed)
+        self.possible_agents = _cav_names(self._env.episode.plan)  # the CAVs of this seed's demand
         self._decision = decision
         self.agents, obs, infos = self._dicts(decision)
         return obs, infos

@@ -7,7 +7,11 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class TrustParams:
-    """Parameters of Eqs 7-13 and 17-18; defaults are Table 2 unless marked 'ours'."""
+    """Parameters of Eqs 7-13 and 17-18; defaults are Table 2 unless marked 'ours'.
+
+    An episode's come from its scenario through `control.params.EpisodeParams.for_scenario`, the one
+    place that reads them; the functions of this package take them as arguments, never as defaults.
+    """
 
     initial_trust: float = 0.5
     """T_ij(0), trust towards a vehicle never met before (Table 2) [-]."""
@@ -43,10 +47,3 @@ class TrustParams:
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"TrustParams: out of range: {', '.join(bad)}")
-
-    @staticmethod
-    def for_scenario(scenario) -> TrustParams:
-        """The scenario's trust model (Table 2 values unless the spec overrides them) and scan range d_s."""
-        trust = scenario.trust
-        return TrustParams(initial_trust=trust.initial_trust, alpha_hat=trust.alpha_hat, tau=trust.tau,
-                           scan_range_m=scenario.cav_scan_range_m)

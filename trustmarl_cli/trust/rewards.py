@@ -13,11 +13,9 @@ import numpy as np
 
 from trustmarl_cli.trust.params import TrustParams
 
-_DEFAULTS = TrustParams()
 
-
-def safety_reward(headway_m, d_safe_m: float = _DEFAULTS.d_safe_m) -> np.ndarray:
-    """Eq 9: -1[d_headway < d_safe]; pass +inf (or NaN) as headway when there is no leader [-]."""
+def safety_reward(headway_m, d_safe_m: float) -> np.ndarray:
+    """Eq 9: -1[d_headway < d_safe] (d_safe: Table 2); pass +inf (or NaN) as headway when there is no leader [-]."""
     return -(np.asarray(headway_m, dtype=float) < d_safe_m).astype(float)
 
 
@@ -26,13 +24,13 @@ def comfort_reward(jerk_mps3) -> np.ndarray:
     return -np.abs(np.asarray(jerk_mps3, dtype=float))
 
 
-def efficiency_reward(speed_mps, v_desired_mps: float = _DEFAULTS.v_desired_mps) -> np.ndarray:
-    """Eq 11: -|v - v_desired| [m/s]."""
+def efficiency_reward(speed_mps, v_desired_mps: float) -> np.ndarray:
+    """Eq 11: -|v - v_desired| (v_desired: Table 2) [m/s]."""
     return -np.abs(np.asarray(speed_mps, dtype=float) - v_desired_mps)
 
 
-def self_reward(headway_m, jerk_mps3, speed_mps, params: TrustParams = _DEFAULTS) -> np.ndarray:
-    """Eq 8: w_s r_safety + w_c r_comfort + w_e r_efficiency, per vehicle."""
+def self_reward(headway_m, jerk_mps3, speed_mps, params: TrustParams) -> np.ndarray:
+    """Eq 8: w_s r_safety + w_c r_comfort + w_e r_efficiency (weights: Table 2), per vehicle."""
     return (
         params.w_safety * safety_reward(headway_m, params.d_safe_m)
         + params.w_comfort * comfort_reward(jerk_mps3)
@@ -55,8 +53,8 @@ def cooperative_reward(pair_i, pair_j, pair_trust, r_self) -> np.ndarray:
     return np.divide(weighted, z, out=r_self.copy(), where=z > 0.0)
 
 
-def cooperation_factor(trust_of_partner, tau: float = _DEFAULTS.tau) -> np.ndarray:
-    """Eq 13: λ = min(1, max(0, (T_ij - τ) / (1 - τ))) [-].
+def cooperation_factor(trust_of_partner, tau: float) -> np.ndarray:
+    """Eq 13: λ = min(1, max(0, (T_ij - τ) / (1 - τ))), τ of Table 2 (`TrustParams.tau`) [-].
 
     The paper leaves j open. Pass `trust_for_cooperation_factor(...)`: T towards the
     current interaction partner (leader or target-lane follower) when there is one,
@@ -73,9 +71,8 @@ def mean_neighbour_trust(pair_i, pair_trust, n_slots: int) -> np.ndarray:
     return np.divide(total, count, out=np.full(n_slots, np.nan), where=count > 0)
 
 
-def trust_for_cooperation_factor(partner_trust, neighbour_mean_trust,
-                                 initial_trust: float = _DEFAULTS.initial_trust) -> np.ndarray:
-    """The T_ij entering Eq 13: the partner's (NaN = no partner), else the neighbour mean, else T(0) [-]."""
+def trust_for_cooperation_factor(partner_trust, neighbour_mean_trust, initial_trust: float) -> np.ndarray:
+    """The T_ij entering Eq 13: the partner's (NaN = no partner), else the neighbour mean, else T(0) (Table 2) [-]."""
     partner_trust = np.asarray(partner_trust, dtype=float)
     neighbour_mean_trust = np.asarray(neighbour_mean_trust, dtype=float)
     fallback = np.where(np.isnan(neighbour_mean_trust), initial_trust, neighbour_mean_trust)
@@ -100,7 +97,7 @@ class AgentRewards:
 
 
 def agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, partner_trust,
-                  params: TrustParams = _DEFAULTS) -> AgentRewards:
+                  params: TrustParams) -> AgentRewards:
     """Eqs 7-13 for every vehicle of a step, each one value per vehicle.
 
     `pair_i`/`pair_j`/`pair_trust` are the scan-range pairs of Eq 12 with their T_ij;

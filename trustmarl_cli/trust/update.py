@@ -13,19 +13,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trustmarl_cli.trust.params import TrustParams
-
-_DEFAULTS = TrustParams()
 INITIAL_CAPACITY = 256  # vehicle slots allocated up front; the table doubles when a larger slot arrives [-]
 
 
-def update_trust(trust: np.ndarray, delta: np.ndarray, alpha_hat: float = _DEFAULTS.alpha_hat) -> np.ndarray:
-    """Eq 17: T_ij(t+1) = (1 - α̂) T_ij(t) + α̂ δ(a_j^t), elementwise over pairs [-]."""
+def update_trust(trust: np.ndarray, delta: np.ndarray, alpha_hat: float) -> np.ndarray:
+    """Eq 17: T_ij(t+1) = (1 - α̂) T_ij(t) + α̂ δ(a_j^t), elementwise over pairs; α̂ is `TrustParams.alpha_hat`
+    (Table 2) [-]."""
     return (1.0 - alpha_hat) * np.asarray(trust, dtype=float) + alpha_hat * np.asarray(delta, dtype=float)
 
 
-def pairs_in_scan_range(x_m, is_owner, scan_range_m: float = _DEFAULTS.scan_range_m):
-    """N_i(t) of Eq 12: every (i, j), i an owner (a CAV), j != i, with |x_i - x_j| <= d_s.
+def pairs_in_scan_range(x_m, is_owner, scan_range_m: float):
+    """N_i(t) of Eq 12: every (i, j), i an owner (a CAV), j != i, with |x_i - x_j| <= d_s (Table 2).
 
     `x_m` is each vehicle's corridor position [m] (slot order); returns two int arrays,
     grouped by i. One sort and two searchsorted calls, no loop over vehicles.
@@ -53,7 +51,8 @@ class PairMemory:
     is handed to a new vehicle.
     """
 
-    def __init__(self, capacity: int = INITIAL_CAPACITY, initial_trust: float = _DEFAULTS.initial_trust):
+    def __init__(self, capacity: int = INITIAL_CAPACITY, *, initial_trust: float):
+        """`initial_trust` is T_ij(0) (Table 2, `TrustParams.initial_trust`), what a pair never met reads."""
         self._table = np.full((capacity, capacity), np.nan)
         self.initial_trust = float(initial_trust)
 
@@ -106,7 +105,7 @@ class PairMemory:
         self._table = grown
 
 
-def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float = _DEFAULTS.alpha_hat, *,
+def observe_interactions(memory: PairMemory, i, j, delta, alpha_hat: float, *,
                          check_unique: bool = True) -> np.ndarray:
     """Eq 17 applied to remembered trust: look up T_ij, update with δ, write back, return the new T_ij.
 

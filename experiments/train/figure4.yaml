@@ -1,0 +1,15 @@
+# Figure 4: the five training curves (trust-marl = MASAC with trust; MASAC, MADDPG, MAPPO and MAA2C
+# without trust, i.e. the `marl` method) x 10 seeds over the whole curriculum (Section 5.2), the same
+# budget for every line. `trustmarl train experiments/train/figure4.yaml --jobs 2`, then
+# `trustmarl report training/figure4` draws the curves with 90 % bands. Resumable: rerun to continue.
+name: figure4
+lines:
+  - {method: trust-marl, algorithm: masac}
+  - {method: marl, algorithm: masac}
+  - {method: marl, algorithm: maddpg}
+  - {method: marl, algorithm: mappo}
+  - {method: marl, algorithm: maa2c}
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+stage: curriculum
+steps: 4000                 # decision steps per stage (5 stages)
+episode: {warmup_s: 60, duration_s: 120}

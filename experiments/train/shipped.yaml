@@ -1,0 +1,11 @@
+# The four shipped policies (policies/<method>/policy.pt, which `trustmarl run` loads by default):
+# MASAC over the whole curriculum, seed 0. `trustmarl train experiments/train/shipped.yaml --jobs 2`
+# trains them into training/shipped/ and copies each finished policy, its progress and its curves to
+# policies/<method>/ (publish_to). Resumable: rerun to continue.
+name: shipped
+methods: [trust-marl, marl, marl-gt, noncoop-marl]
+algorithms: [masac]
+seeds: [0]
+stage: curriculum
+steps: 10000                # decision steps per stage (5 stages)
+publish_to: policies

@@ -1,0 +1,139 @@
+"""Pydantic models of training matrices and training jobs (Section 5.2, Figure 4).
+
+A training matrix is (method, algorithm) lines x seeds, each trained on the
+curriculum (or one stage) for a number of decision steps per stage. It expands
+into `TrainJobSpec`s with content-addressed ids, run by the same job farm as the
+episode matrices (`trustmarl train MATRIX`). The shapes are ours; the curriculum
+is the paper's (Section 5.2), the defaults are argued in docs/decisions/learning.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from trustmarl_cli.spec.models import Seed, _Frozen
+
+LearnedMethodName = Literal["trust-marl", "marl", "marl-gt", "noncoop-marl"]  # control.learned.LEARNED_METHODS
+AlgorithmName = Literal["masac", "maddpg", "mappo", "maa2c"]  # learn.algos.ALGORITHMS
+StageName = Literal["curriculum", "1", "2", "3", "4", "5"]  # train.curriculum.STAGES, or all in order
+
+
+class TrainingEpisodeSpec(_Frozen):
+    """The short SUMO episodes training runs on (docs/decisions/learning.md: a 3 km corridor)."""
+
+    mainline_length_m: float = Field(3_000.0, gt=0, le=50_000, description="training corridor length [m]")
+    merge_position_m: float = Field(1_200.0, gt=0, description="start of the acceleration lane [m]")
+    warmup_s: float = Field(60.0, ge=0.0, description="simulated time before collection; agents act from the start [s]")
+    duration_s: float = Field(240.0, ge=10.0, description="collection window; the episode ends with it (no drain) [s]")
+    decision_interval_s: float = Field(0.1, gt=0.0, le=10.0, description="the policy's decision interval [s]")
+
+
+class LearnerOverrides(_Frozen):
+    """Changes to `learn.config.LearnerConfig` (its docstrings give units and sources); unset: its default.
+
+    Ranges are checked against LearnerConfig itself when the matrix is loaded, so one place holds them.
+    """
+
+    replay_capacity: int | None = None
+    batch_size: int | None = None
+    gamma: float | None = None
+    lr: float | None = None
+    hidden: int | None = None
+    history_k: int | None = None
+    max_neighbours: int | None = None
+    tau_polyak: float | None = None
+    updates_per_step: float | None = None
+    warmup_steps: int | None = None
+    a_max_mps2: float | None = None
+    grad_clip: float | None = None
+    init_alpha: float | None = None
+    lateral_entropy_ratio: float | None = None
+    long_target_entropy: float | None = None
+    exploration_noise: float | None = None
+    gumbel_temperature: float | None = None
+    rollout_steps: int | None = None
+    a2c_rollout_steps: int | None = None
+    gae_lambda: float | None = None
+    ppo_clip: float | None = None
+    ppo_epochs: int | None = None
+    ppo_minibatches: int | None = None
+    value_coef: float | None = None
+    entropy_coef: float | None = None
+
+    def values(self) -> dict[str, float | int]:
+        """Only the fields set: what LearnerConfig(**values) changes."""
+        return self.model_dump(exclude_none=True)
+
+
+class TrainLine(_Frozen):
+    """One line of a training figure: a learned method trained with one algorithm."""
+
+    method: LearnedMethodName
+    algorithm: AlgorithmName = "masac"
+
+
+class TrainMatrixSpec(_Frozen):
+    """A training matrix: lines (explicit, or methods x algorithms) x seeds, one training job each."""
+
+    name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    lines: list[TrainLine] | None = Field(None, description="(method, algorithm) pairs; or give methods and algorithms")
+    methods: list[LearnedMethodName] | None = None
+    algorithms: list[AlgorithmName] | None = None
+    seeds: list[Seed] = Field(min_length=1)
+    stage: StageName = "curriculum"
+    steps: int = Field(20_000, ge=1, le=10_000_000, description="decision steps per stage")
+    episode: TrainingEpisodeSpec = Field(default_factory=TrainingEpisodeSpec)
+    learner: LearnerOverrides = Field(default_factory=LearnerOverrides)
+    publish_to: str | None = Field(
+        None, min_length=1,
+        description="copy each finished job's policy.pt, progress.json and training.parquet to "
+                    "<publish_to>/<method>/ (one job per method), where the controllers load shipped policies")
+
+    @model_validator(mode="after")
+    def _lines_one_way(self) -> TrainMatrixSpec:
+        if self.lines is not None and (self.methods is not None or self.algorithms is not None):
+            raise ValueError("give either lines or methods (with algorithms), not both")
+        if self.lines is None and self.methods is None:
+            raise ValueError("give lines, or methods (and optionally algorithms)")
+        pairs = [(line.method, line.algorithm) for line in self.expanded_lines()]
+        if len(set(pairs)) != len(pairs):
+            raise ValueError("lines has duplicate (method, algorithm) entries")
+        for axis in ("methods", "algorithms", "seeds"):
+            values = getattr(self, axis)
+            if values is not None and len(set(values)) != len(values):
+                raise ValueError(f"{axis} has duplicate entries")
+        if self.publish_to is not None:
+            methods = [method for method, _ in pairs]
+            if len(set(methods)) != len(methods) or len(self.seeds) != 1:
+                raise ValueError("publish_to needs one job per method (one seed, one algorithm per method)")
+        return self
+
+    def expanded_lines(self) -> list[TrainLine]:
+        if self.lines is not None:
+            return list(self.lines)
+        algorithms = self.algorithms if self.algorithms is not None else ["masac"]
+        return [TrainLine(method=m, algorithm=a) for m in self.methods or [] for a in algorithms]
+
+
+class TrainJobSpec(_Frozen):
+    """One training run: everything that determines its checkpoints and curves."""
+
+    method: LearnedMethodName
+    algorithm: AlgorithmName
+    seed: Seed
+    stage: StageName
+    steps: int = Field(ge=1)
+    episode: TrainingEpisodeSpec
+    learner: LearnerOverrides
+    code_version: str
+
+    @property
+    def job_id(self) -> str:
+        """Content hash of the full spec: same spec, same id, same checkpoints."""
+        payload = json.dumps(self.model_dump(mode="json", exclude_none=True), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(payload.encode()).hexdigest()[:16]
+

@@ -1,0 +1,152 @@
+"""Training runs as jobs of the farm (`run/`): one `TrainJobSpec` trains in its own folder.
+
+`TrainingJobs` is the `run.job.JobKind` of training jobs. The farm hands it each
+job in a worker; it trains (or resumes) the curriculum there (`train.curriculum`),
+whose checkpoints, progress and curves are each written atomically. Layout of a
+training matrix's folder DIR:
+
+    DIR/runs/<method>/<algorithm>/seed<seed>-<job_id>/   policy.pt, stage<N>.pt, training_state.pt,
+                                                         progress.json, training.parquet, job.json
+    DIR/_failures/<job_id>.json                          the last failure of a job, as for episodes
+
+`single_folder=True` trains the one job straight into DIR (the `trustmarl train
+--method ...` shortcut, so `policies/<method>/policy.pt` stays where the
+controllers load it). A job is finished when its `job.json` names it and its
+progress lists every stage it asks for; an unfinished one resumes from its last
+checkpoint, so a rerun of the matrix never redoes finished work.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from trustmarl_cli.errors import CheckpointError, SpecError
+from trustmarl_cli.files import atomic_write
+from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, TrainLine, TrainMatrixSpec
+from trustmarl_cli.train.curriculum import STAGES, Progress, TrainingRun, read_progress, train
+
+JOB_FILE = "job.json"
+PUBLISHED = ("policy.pt", "progress.json", "training.parquet")  # what `publish_to` copies of a finished job
+
+
+@dataclass(frozen=True)
+class TrainingStatus:
+    """A training's state as the farm reads it (the shape of run.job.JobStatus; train/ does not import run/).
+
+    A training is finished or not: its files are written whole or not at all, so none is ever damaged.
+    """
+
+    job: TrainJobSpec
+    finished: bool
+    problems: tuple = ()
+    to_quarantine: tuple = ()
+    stale_failure: bool = False
+
+    @property
+    def damaged(self) -> bool:
+        return False
+
+
+def job_dir(out_dir: Path, job: TrainJobSpec) -> Path:
+    return Path(out_dir) / "runs" / job.method / job.algorithm / f"seed{job.seed}-{job.job_id}"
+
+
+@dataclass(frozen=True)
+class TrainingJobs:
+    """Training jobs for the job farm (run.job.JobKind)."""
+
+    single_folder: bool = False  # the one job trains in the results folder itself
+    publish_to: Path | None = None  # copy each finished job's PUBLISHED files to <publish_to>/<method>/
+
+    def folder(self, out_dir: Path, job: TrainJobSpec) -> Path:
+        return Path(out_dir) if self.single_folder else job_dir(out_dir, job)
+
+    def progress(self, out_dir: Path, job: TrainJobSpec) -> Progress | None:
+        """Where the job's training stands, or None before its first checkpoint (read only)."""
+        return read_progress(self.folder(out_dir, job) / "progress.json")
+
+    def is_finished(self, out_dir: Path, job: TrainJobSpec) -> bool:
+        folder = self.folder(out_dir, job)
+        try:
+            recorded = json.loads((folder / JOB_FILE).read_text())["job_id"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+        try:
+            progress = self.progress(out_dir, job)
+        except CheckpointError:  # not finished: running it records the error as the job's failure
+            return False
+        wanted = STAGES if job.stage == "curriculum" else (job.stage,)
+        return (recorded == job.job_id and progress is not None and set(wanted) <= set(progress.done_stages)
+                and (folder / "policy.pt").is_file())
+
+    def status(self, out_dir: Path, job: TrainJobSpec) -> TrainingStatus:
+        return TrainingStatus(job, self.is_finished(out_dir, job))
+
+    def fix_in_place(self, out_dir: Path, job: TrainJobSpec, status: TrainingStatus) -> None:
+        """Nothing to fix: every file of a training is written whole (atomic_write) or not at all."""
+
+    def execute(self, job: TrainJobSpec, out_dir: Path, wall_budget_s: float | None) -> None:
+        folder = self.folder(out_dir, job)
+        folder.mkdir(parents=True, exist_ok=True)
+        payload = json.dumps({"job_id": job.job_id, "job": job.model_dump(mode="json")}, indent=1, sort_keys=True)
+        atomic_write(folder / JOB_FILE, lambda handle: handle.write(payload.encode()))
+        train(TrainingRun(job, folder))
+        if self.publish_to is not None:
+            self._publish(folder, Path(self.publish_to) / job.method)
+
+    @staticmethod
+    def _publish(folder: Path, target: Path) -> None:
+        target.mkdir(parents=True, exist_ok=True)
+        for name in PUBLISHED:
+            data = (folder / name).read_bytes()
+            atomic_write(target / name, lambda handle, data=data: handle.write(data))
+
+    def remove_partial_files(self, out_dir: Path, job: TrainJobSpec) -> None:
+        """A killed worker leaves at most hidden temporary files (atomic_write) in the job's folder."""
+        folder = self.folder(out_dir, job)
+        if folder.is_dir():
+            for path in folder.glob(".*"):
+                if path.is_file():
+                    path.unlink(missing_ok=True)
+
+
+_FLAG_OF = {"method": "--method", "algorithm": "--algo", "stage": "--stage", "seeds": "--seed", "steps": "--steps",
+            "duration_s": "--episode-s", "warmup_s": "--warmup-s"}
+
+
+def one_job_matrix(*, stage: str | None = None, algorithm: str | None = None, method: str | None = None,
+                   seed: int | None = None, steps: int | None = None, episode_s: float | None = None,
+                   warmup_s: float | None = None) -> TrainMatrixSpec:
+    """The matrix of `trustmarl train --method ... --algo ...`: one job; unset flags take the matrix defaults.
+
+    SpecError names the flag (not the matrix field) when a value is out of range.
+    """
+    episode = {k: v for k, v in (("duration_s", episode_s), ("warmup_s", warmup_s)) if v is not None}
+    values = {"stage": stage, "steps": steps}
+    try:
+        line = TrainLine(method=method or "trust-marl", algorithm=algorithm or "masac")
+        return TrainMatrixSpec(name="train", lines=[line], seeds=[seed if seed is not None else 0],
+                               episode=TrainingEpisodeSpec(**episode),
+                               **{k: v for k, v in values.items() if v is not None})
+    except ValidationError as exc:
+        problems = []
+        for error in exc.errors():
+            field = next((str(part) for part in reversed(error["loc"]) if str(part) in _FLAG_OF), str(error["loc"][-1]))
+            problems.append(f"{_FLAG_OF.get(field, field)}: {error['msg']}")
+        raise SpecError("; ".join(problems)) from None
+
+
+def check_learner_overrides(jobs: list[TrainJobSpec]) -> None:
+    """Build every job's LearnerConfig before anything runs: a bad override is a one-line SpecError."""
+    from trustmarl_cli.learn.config import LearnerConfig
+
+    for job in jobs:
+        try:
+            LearnerConfig(**job.learner.values())
+        except ValueError as exc:
+            names = str(exc).split(":")[-1].strip()
+            raise SpecError(f"learner: {names}: out of range (learn/config.py LearnerConfig)") from None
