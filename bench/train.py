@@ -78,8 +78,8 @@ def bench_inference(steps: int) -> float:
 
 
 def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, int]:
-    """Decision steps per second of SUMO training episodes (trust-marl, stage 4 cells, 10 Hz),
-    acting with MASAC, with or without its gradient updates; returns (steps/s, steps, updates)."""
+    """Decision steps per second of SUMO training episodes (trust-marl, stage 4 cells, TrainingEpisodeSpec's
+    1 s decisions), acting with MASAC, with or without its gradient updates; returns (steps/s, steps, updates)."""
     from trustmarl_cli.learn.config import LearnerConfig
     from trustmarl_cli.spec.training import TrainingEpisodeSpec
     from trustmarl_cli.train.curriculum import run_training_episode, episode_cell, _scenario
@@ -95,7 +95,7 @@ def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, in
         job = JobSpec(method="trust-marl", penetration=penetration, density=density, seed=seed,
                       scenario=_scenario(TrainingEpisodeSpec()), code_version=trustmarl_cli.__version__)
         before = learner.env_steps
-        stats = run_training_episode(ArrayEnv(job), learner, {})
+        stats = run_training_episode(ArrayEnv(job), learner)
         steps += learner.env_steps - before
         updates += int(stats["updates_in_episode"])
     return steps / (time.perf_counter() - started), steps, updates
@@ -120,12 +120,12 @@ def main() -> None:
             rows = build_learner(algo, OBSERVATION_LAYOUT, cfg, seed=0).rollout_length * N_AGENTS
             print(f"{algo:7s} {seconds * 1e3:7.1f} ms/rollout ({rows} transitions)   {1 / seconds:6.2f} rollouts/s")
     us = bench_inference(args.inference_steps) * 1e6
-    print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (one LSTM cell step, numpy)")
+    print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (k-decision window, numpy)")
     for with_updates in (False, True):
         rate, steps, updates = bench_environment(args.env_episodes, with_updates)
         label = f"with updates (UTD {LearnerConfig().updates_per_step:g}, {updates} updates)" if with_updates \
             else "acting only"
-        print(f"environment, {label}: {rate:.0f} decision steps/s over {steps} steps (SUMO, 10 Hz, 3 km, stage 4)")
+        print(f"environment, {label}: {rate:.0f} decision steps/s over {steps} steps (SUMO, 1 s decisions, 3 km, stage 4)")
 
 
 if __name__ == "__main__":

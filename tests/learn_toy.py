@@ -1,5 +1,5 @@
 """A toy multi-agent environment for the learners' tests: agents come and go, act with hybrid
-actions (lateral keep/left/right under a mask, acceleration in [-a_max, a_max]).
+actions (lateral keep/left/right under a mask, acceleration in the config's [lo, hi]).
 
 Three lanes; lane 0 is an entry lane that costs 0.5 per step and can only be left (left from
 0 and 1, right only from 2: the corridor's mask). Reward per step: -|v - 20| / 10 - 0.5 [lane 0].
@@ -10,11 +10,11 @@ ends are truncated. A masked action raises, so the tests also check that the mas
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from trustmarl_cli.learn.config import LearnerConfig, ObservationLayout
 from trustmarl_cli.learn.observation import critic_neighbours
 from trustmarl_cli.learn.replay import AgentSteps
+from trustmarl_cli.learn.window import ObservationWindows
 
 TOY_LAYOUT = ObservationLayout(blocks=(("speed", 1), ("lane", 3), ("age", 1)), version="toy")
 TOY_CONFIG = LearnerConfig(hidden=32, history_k=4, batch_size=64, warmup_steps=60, updates_per_step=1.0,
@@ -78,18 +78,16 @@ class ToyEnv:
 
 
 def run_episode(learner, env_seed: int, *, train: bool, deterministic: bool = False) -> float:
-    """One toy episode; returns the mean reward per agent-step. Hidden states are carried per key."""
+    """One toy episode; returns the mean reward per agent-step. Agents act on their k-step windows,
+    as the trainer's agents do (`learn.window.ObservationWindows`)."""
     env = ToyEnv(env_seed)
-    hidden: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
-    zero = torch.zeros(learner.config.hidden)
+    windows = ObservationWindows(learner.config.history_k, TOY_LAYOUT.dim)
     total, count = 0.0, 0
     while True:
         obs, mask, neighbours = env.observe()
         keys = env.key.tolist()
-        h = torch.stack([hidden.get(k, (zero, zero))[0] for k in keys])
-        c = torch.stack([hidden.get(k, (zero, zero))[1] for k in keys])
-        lateral, accel, (h, c), extras = learner.act(obs, mask, (h, c), deterministic=deterministic)
-        hidden = {k: (h[i], c[i]) for i, k in enumerate(keys)}
+        window, valid = windows.push(keys, obs)
+        lateral, accel, extras = learner.act(window, mask, valid, deterministic=deterministic)
         reward, done, over = env.step(lateral, accel)
         total += float(reward.sum())
         count += reward.size

@@ -20,6 +20,7 @@ from trustmarl_cli.learn.checkpoint import (
 )
 from trustmarl_cli.learn.config import ObservationLayout
 from trustmarl_cli.learn.policy import PolicyRunner
+from trustmarl_cli.learn.window import ObservationWindows
 
 
 @pytest.fixture(autouse=True)
@@ -46,20 +47,22 @@ def test_round_trip_and_policy_runner(tmp_path):
     for a, b in zip(learner.actor.state_dict().values(), again.actor.state_dict().values()):
         assert torch.equal(a, b)
 
-    # The runner's recurrent steps equal the learner's deterministic act with carried state.
+    # The runner (numpy) equals the learner's deterministic act on the same sliding windows, also once
+    # the windows are full and slide (k = 4 here), and for a slot that left and came back (a fresh window).
     runner = PolicyRunner.from_checkpoint(path, expect_method="marl", expect_layout=TOY_LAYOUT)
-    runner.reset(10)
+    assert runner.history_k == TOY_CONFIG.history_k
+    runner.reset()
+    windows = ObservationWindows(TOY_CONFIG.history_k, TOY_LAYOUT.dim)
     rng = np.random.default_rng(0)
-    mask = np.ones((3, 3), bool)
-    hidden = None
-    for _ in range(3):
-        obs = rng.normal(size=(3, TOY_LAYOUT.dim)).astype(np.float32)
-        lat, acc = runner.act([4, 1, 7], obs, mask)
-        lat2, acc2, hidden, _ = learner.act(obs, mask, hidden, deterministic=True)
-        assert np.array_equal(lat, lat2) and np.allclose(acc, acc2, atol=1e-6)
-    # slot 4 leaves: its state is forgotten, slot 1 keeps its own
-    runner.act([1], obs[1:2], mask[1:2])
-    assert float(np.abs(runner.h[4]).sum()) == 0.0 and float(np.abs(runner.h[1]).sum()) > 0.0
+    calls = [[4, 1, 7]] * 6 + [[1]] + [[4, 1]] * 2
+    for slots in calls:
+        obs = rng.normal(size=(len(slots), TOY_LAYOUT.dim)).astype(np.float32)
+        mask = np.ones((len(slots), 3), bool)
+        lat, acc = runner.act(slots, obs, mask)
+        window, valid = windows.push(slots, obs)
+        lat2, acc2, _ = learner.act(window, mask, valid, deterministic=True)
+        assert np.array_equal(lat, lat2) and np.allclose(acc, acc2, atol=1e-5)
+    assert valid.sum(1).tolist() == [2, 4]  # slot 4's window restarted when it came back
 
 
 @pytest.mark.parametrize("algo", ["masac", "mappo"])

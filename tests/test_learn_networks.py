@@ -67,4 +67,5 @@ def test_inference_is_deterministic_under_a_seed():
         outs.append(learner.act(obs, mask, generator=torch.Generator().manual_seed(5)))
     assert np.array_equal(outs[0][0], outs[1][0]) and np.array_equal(outs[0][1], outs[1][1])
     assert (outs[0][0] != 2).all()  # the masked action is never drawn
-    assert np.all(np.abs(outs[0][1]) <= TOY_CONFIG.a_max_mps2)
+    lo, hi = TOY_CONFIG.accel_range
+    assert np.all((outs[0][1] >= lo) & (outs[0][1] <= hi))

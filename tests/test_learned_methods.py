@@ -84,7 +84,19 @@ def test_training_writes_checkpoints_curves_and_finite_losses(tiny_policies):
     assert len(curves) >= 1 and (curves.env_steps > 0).all()
     losses = [c for c in curves.columns if c.endswith("_loss")]
     assert losses and np.isfinite(curves[losses].to_numpy()).all()
+    assert curves.shield_share.between(0.0, 1.0).all()  # share of decisions SUMO or a game overrode (issue 16)
+    safety = curves[["n_collisions", "n_teleports", "n_emergency_brakings"]]  # per episode (issue 16, item 6)
+    assert (safety >= 0).all().all()
     assert (tiny_policies["trust-marl"].parent / "stage1.pt").is_file()
+    # trust-marl's own reward is the common return every line is also scored by (Figure 4, issue 16 item 9)
+    assert np.allclose(curves.common_return, curves.episode_reward)
+    assert (curves.samples_per_transition > 0).all()  # gradient updates x batch / stored transitions
+
+
+def test_every_line_is_also_scored_by_the_common_return(tiny_policies):
+    curves = pq.read_table(tiny_policies["noncoop-marl"].parent / "training.parquet").to_pandas()
+    assert np.isfinite(curves.common_return).all()
+    assert not np.allclose(curves.common_return, curves.episode_reward)  # its own reward is R^self only
 
 
 @pytest.mark.parametrize("algo", ["maddpg", "mappo", "maa2c"])
@@ -132,6 +144,7 @@ def test_each_learned_method_runs_an_episode_from_its_checkpoint(tmp_path, tiny_
     episodes = pq.read_table(tmp_path / "out" / "episodes").to_pandas()
     assert sorted(episodes.method.astype(str)) == sorted(LEARNED)
     assert (episodes.n_vehicles_cav > 0).all() and (episodes.n_teleports == 0).all()
+    assert episodes.shield_share.between(0.0, 1.0).all()  # defined for every learned method (issue 16)
 
 
 def test_the_checkpoint_hash_is_part_of_the_job_id(tmp_path, tiny_policies):

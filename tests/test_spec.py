@@ -68,3 +68,20 @@ def test_malformed_yaml_names_the_file_and_line(tmp_path):
 def test_missing_file_names_the_path(tmp_path):
     with pytest.raises(SpecError, match="nowhere.yaml"):
         load_matrix(tmp_path / "nowhere.yaml")
+
+
+def test_the_learned_methods_decide_at_the_game_step_unless_told_otherwise(tmp_path):
+    from trustmarl_cli.spec.models import ScenarioSpec
+    from trustmarl_cli.spec.training import TrainingEpisodeSpec
+
+    assert ScenarioSpec().policy_decision_interval_s == ScenarioSpec().decision_interval_s == 1.0
+    assert ScenarioSpec(decision_interval_s=0.5).policy_decision_interval_s == 0.5  # follows the game step
+    assert ScenarioSpec(policy_decision_interval_s=0.1).policy_decision_interval_s == 0.1
+    assert TrainingEpisodeSpec().decision_interval_s == 1.0
+    for interval in (0.5, 0.1):
+        assert _load(tmp_path, VALID.replace("duration_s: 900}", f"duration_s: 900, policy_decision_interval_s: "
+                                             f"{interval}}}")).scenario.policy_decision_interval_s == interval
+    message = _error(tmp_path, VALID.replace("duration_s: 900}", "duration_s: 900, policy_decision_interval_s: 0.3}"))
+    assert "policy_decision_interval_s must be a whole number of steps" in message
+    with pytest.raises(ValueError, match="dividing the 1 s game step"):
+        TrainingEpisodeSpec(decision_interval_s=0.3)

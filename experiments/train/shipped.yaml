@@ -7,5 +7,5 @@ methods: [trust-marl, marl, marl-gt, noncoop-marl]
 algorithms: [masac]
 seeds: [0]
 stage: curriculum
-steps: 10000                # decision steps per stage (5 stages)
+steps: 12000                # decision steps per stage (5 stages): 1,000 simulated minutes at 1 s decisions, 10x 0.3.x
 publish_to: policies

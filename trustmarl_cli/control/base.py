@@ -44,6 +44,14 @@ class Actions:
     lateral: np.ndarray  # int8: 0 keep, +1 left, -1 right
     n_games: int = 0  # lane-change games played at this step (Section 4.3)
     n_cooperative_games: int = 0  # of those, cooperative ones (Eqs 20-21)
+    # The policy's own acceleration before the game's cap and SUMO [m/s^2]; only the learned methods have
+    # one (None: the command is the controller's own). The stepper compares it with what ran (shield_share).
+    proposed_accel: np.ndarray | None = None
+    # True: each acceleration that is the controller's own (equal to `proposed_accel` where that is given; a
+    # game's binding cap is not) ramps linearly from the CAV's realised acceleration to the command over the
+    # controller's interval, reaching it at the interval's last step (the learned methods; the stepper's
+    # `_Ramp`, docs/decisions/learning.md 'Decision rate'); False: held for the interval.
+    ramp: bool = False
 
 
 class Controller(Protocol):

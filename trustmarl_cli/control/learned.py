@@ -13,8 +13,17 @@ All four see the same observation layout (Eq 14) and act with the same hybrid ac
 a proposed change goes ahead only if the game approves it and its margins hold; without a game,
 only the margins (MOBIL's safety criterion and s0 front and rear) are checked. The mandatory merge
 is always proposed for a CAV on the acceleration lane, so the policy's lateral choice there is
-only when, never whether. Lateral decisions are taken at the human-model steps (1 s), where the
-games run; the longitudinal acceleration at every policy step (`policy_decision_interval_s`).
+only when, never whether. The policy decides acceleration and lane change together every
+`scenario.policy_decision_interval_s`, by default the human-model (game) step `decision_interval_s`
+(1 s), so every decision is a game step; at a shorter interval (0.5 or 0.1 s) a lateral decision is
+executed only at the game steps. Between decisions the policy's acceleration ramps from the CAV's
+realised acceleration to the command (`Actions.ramp`, episode/stepper.py); a binding game plan holds.
+The policy acts on its k-decision sliding window (learn/window.py, learn/policy.py), as it is trained.
+
+A game's planned acceleration for its ego and for its CAV follower caps the policy's acceleration from that
+game step until the next one (`LateralGate.execute`), at every policy step in between, in training and
+evaluation alike; `Actions.proposed_accel` carries the policy's own value so that the stepper can measure how
+often what ran differs from it (`shield_share`, metrics/shield.py).
 
 torch is imported only when a policy is loaded (`learn.policy`), never at import time.
 """
@@ -35,7 +44,7 @@ from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.spec.models import PolicyRef
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, lane_change_allowed
 from trustmarl_cli.trust.params import TrustParams
-from trustmarl_cli.trust.rewards import AgentRewards, cooperation_factor
+from trustmarl_cli.trust.rewards import AgentRewards
 from trustmarl_cli.trust.update import UniformTrust
 
 POLICIES_ENV = "TRUSTMARL_POLICIES_DIR"  # where the shipped policies are when the code is installed elsewhere
@@ -71,13 +80,15 @@ def default_policy_path(method: str) -> Path:
 def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarray, params: TrustParams) -> np.ndarray:
     """Each agent's reward under its method (table above), for vehicle rows `rows` [-].
 
-    `params` is the episode's trust model (`EpisodeParams.trust`): λ(T(0)) of Eq 13 with Table 2's T_ij(0), τ.
+    `params` is the episode's trust model (`EpisodeParams.trust`). Without trust, Eq 12's weights are uniform
+    and λ is `params.uniform_cooperation_factor`, the mean λ `trust-marl` has (a fair ablation: Table 3's rows
+    then differ only in where trust comes from, not in how cooperative the reward is).
     """
     if not method.cooperative:
         return rewards.self_reward[rows]
     if method.uses_trust:
         return rewards.total[rows]
-    lam = float(cooperation_factor(params.initial_trust, params.tau))
+    lam = params.uniform_cooperation_factor
     return (1.0 - lam) * rewards.self_reward[rows] + lam * rewards.cooperative_uniform[rows]
 
 
@@ -102,13 +113,18 @@ class LateralGate:
     def __init__(self, method: LearnedMethod, params: EpisodeParams):
         self.method = method
         self.params = params
+        # The last game step's planned accelerations, by fleet slot (sorted), that cap the policy's until the
+        # next game step (docs/decisions/learning.md, 'Game plans hold for their step').
+        self._cap_slots = np.zeros(0, dtype=np.int64)
+        self._cap = np.zeros(0)
 
     def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
         """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input.
 
-        The games run at the human-model steps only; between them the input reads 0 (no
-        recommendation) and the LSTM carries the last one. Training (`train/env.py`) and the
-        controller both call this, so a policy is evaluated on the input it was trained on.
+        The games run at the human-model steps only, every decision at the default policy interval; at a
+        shorter one the input reads 0 (no recommendation) in between, and the window holds the last one.
+        Training (`train/env.py`) and the controller both call this, so a policy is evaluated on the input
+        it was trained on.
         """
         hint = np.zeros(cav_index.size)
         if not self.method.uses_game or state.human is None:
@@ -124,29 +140,54 @@ class LateralGate:
 
     def execute(self, state: TrafficState, cav_index: np.ndarray, proposed: np.ndarray,
                 accel: np.ndarray) -> Actions:
-        """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2]."""
+        """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2].
+
+        At a game step the game's planned accelerations of its egos and CAV followers (NaN: no plan) become
+        the cap of those CAVs, by fleet slot; every policy acceleration is min(policy, cap) from then until
+        the next game step replaces the cap, so a plan holds for its whole step at any policy interval.
+        `Actions.proposed_accel` hands the policy's own value to the stepper (shield_share).
+        """
         n = state.road.x.size
+        accel = np.asarray(accel, dtype=float)
         lateral = np.zeros(n, dtype=np.int8)
-        if state.human is None:  # lane changes only at the human-model (game) steps
-            return Actions(accel=accel, lateral=lateral[cav_index])
+        slots = state.slot[cav_index]
+        if state.human is None:  # lane changes only at the human-model (game) steps; the last plan still caps
+            return Actions(accel=np.fmin(accel, self.cap_of(slots)), lateral=lateral[cav_index], proposed_accel=accel,
+                           ramp=True)
         road = state.road
         want = np.zeros(n, dtype=np.int8)
         want[cav_index] = proposed
         merging = (road.lane == ACCEL_LANE) & lane_change_allowed(road, LEFT)
         want[cav_index] = np.where(merging[cav_index], LEFT, want[cav_index])
-        full_accel = np.full(n, np.nan)
-        full_accel[cav_index] = accel
+        plan = np.full(n, np.nan)  # the games' planned accelerations; NaN: no plan, the policy's runs
         n_games = n_coop = 0
         if self.method.uses_game:
             proposing = cav_index[want[cav_index] != 0]
             human = state.human
             # The game's egos are the CAVs whose policy proposes a change (or must merge).
             gated = replace(state, human=replace(human, lateral=want))
-            n_games, n_coop = play_games(gated, proposing, self.params, full_accel, lateral, self._trust(gated))
+            n_games, n_coop = play_games(gated, proposing, self.params, plan, lateral, self._trust(gated))
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
-        return Actions(accel=full_accel[cav_index], lateral=lateral[cav_index], n_games=n_games,
-                       n_cooperative_games=n_coop)
+        cap = plan[cav_index]
+        self._hold_cap(slots, cap)
+        return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
+                       n_cooperative_games=n_coop, proposed_accel=accel, ramp=True)
+
+    def _hold_cap(self, slots: np.ndarray, cap: np.ndarray) -> None:
+        """Keep this game step's plans (finite entries) as the caps until the next game step."""
+        planned = ~np.isnan(cap)
+        order = np.argsort(slots[planned], kind="stable")
+        self._cap_slots, self._cap = slots[planned][order], cap[planned][order]
+
+    def cap_of(self, slots: np.ndarray) -> np.ndarray:
+        """The held cap of each fleet slot [m/s^2]; NaN where the last game step planned nothing for it."""
+        out = np.full(slots.size, np.nan)
+        if self._cap_slots.size:
+            at = np.minimum(np.searchsorted(self._cap_slots, slots), self._cap_slots.size - 1)
+            hit = self._cap_slots[at] == slots
+            out[hit] = self._cap[at[hit]]
+        return out
 
     @staticmethod
     def _margins_hold(state: TrafficState, cav_index: np.ndarray, direction: np.ndarray) -> np.ndarray:

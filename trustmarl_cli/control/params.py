@@ -22,7 +22,7 @@ from trustmarl_cli.trust.params import TrustParams
 
 # Below the 1.5 m/s^2 that SUMO allows every vType (Table 2 b): a CAV braking at b to a stop beside a merger
 # stuck at the lane end was rear-ended by IDM followers that could brake no harder. SUMO's safe speed
-# (speedMode 31) still brakes harder where the real leader asks for it.
+# (speedMode 27, sim/session.py) still brakes harder where the real leader asks for it.
 CAV_MAX_DECEL = 1.0  # strongest braking a CAV commands to open or keep a gap [m/s^2]
 CONTROL_ZONE_M = 300.0  # ramp CAVs this far before the acceleration lane start playing (rule-based's zone) [m]
 
@@ -71,7 +71,8 @@ class EpisodeParams:
         """The scenario's parameters: Table 2 values unless the spec overrides them."""
         spec = scenario.trust
         trust = TrustParams(initial_trust=spec.initial_trust, alpha_hat=spec.alpha_hat, tau=spec.tau,
-                            scan_range_m=scenario.cav_scan_range_m)
+                            scan_range_m=scenario.cav_scan_range_m,
+                            uniform_cooperation_factor=spec.uniform_cooperation_factor)
         game = replace(GameParams(), accepted_time_gap_s=scenario.pet_conflict_s, min_ttc_s=scenario.ttc_conflict_s,
                        decel_mps2=CAV_MAX_DECEL, scan_range_m=trust.scan_range_m)
         return EpisodeParams(scenario, trust, GameSetup(game, lane_end_gap_acceptance=scenario.lane_end_gap_acceptance))

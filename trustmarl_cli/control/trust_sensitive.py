@@ -91,7 +91,7 @@ class TrustSensitiveController:
         if not i.size:
             return
         gap, speed_ahead = with_lane_end_obstacle(road, own.leader_gap, leader_speed(road, own.leader))
-        # built up gently: SUMO's safe speed (speedMode 31) still brakes harder where safety asks for it
+        # built up gently: SUMO's safe speed (speedMode 27) still brakes harder where safety asks for it
         wary = np.maximum(idm.idm_acceleration(road.speed[i], gap[i], speed_ahead[i], time_headway=headway),
                           -CAV_MAX_DECEL)
         changes = wary < state.human.car_following_accel[i] - OVERRIDE_MARGIN

@@ -53,11 +53,13 @@ class OpenEpisode:
     Used as a context manager by `run_episode` and by the learners' environment (train/env.py),
     so both run the same scenario, demand, drivers, recorder and tables. `params` is the episode's
     `EpisodeParams`, the object its controller was reset with (built here from the job's scenario when
-    not given); the stepper runs on it.
+    not given); the stepper runs on it. `end_crashed_cavs` (training only): CAVs in a collision or a
+    teleport leave the simulation (`EpisodeStepper.take_ended`).
     """
 
     def __init__(self, job: JobSpec, wall_budget_s: float | None = None, controller_interval_s: float | None = None,
-                 rewards_every_step: bool = False, params: EpisodeParams | None = None):
+                 rewards_every_step: bool = False, params: EpisodeParams | None = None,
+                 end_crashed_cavs: bool = False):
         self.job = job
         self.started = time.perf_counter()
         scenario = job.scenario
@@ -77,6 +79,7 @@ class OpenEpisode:
         self.session = SumoSession(sumo_arguments(job, net, self.workdir, self.clock.hard_end_s + 1.0))
         self._controller_interval_s = controller_interval_s
         self._rewards_every_step = rewards_every_step
+        self._end_crashed_cavs = end_crashed_cavs
         self.stepper: EpisodeStepper | None = None
         self.sumo_out: EpisodeOutputs | None = None
 
@@ -85,7 +88,7 @@ class OpenEpisode:
             self.session.__enter__()
             self.stepper = EpisodeStepper(self.session, self.fleet, LaneTable.build(self.lanes), self.recorder,
                                           self.params, self.clock, self._controller_interval_s,
-                                          self._rewards_every_step)
+                                          self._rewards_every_step, self._end_crashed_cavs)
         except BaseException:
             try:
                 self.session.__exit__(None, None, None)  # libsumo's one simulation is free for the next episode
@@ -117,6 +120,7 @@ class OpenEpisode:
             wall_time_s=time.perf_counter() - self.started, code_version=trustmarl_cli.__version__,
             sumo_version=sumo_version(), trust_means=self.stepper.totals.episode_means(),
             trust_intervals=self.stepper.totals.interval_columns(),
+            shield_share=self.stepper.shield.window_share,
         )
         if self.stepper.timespace is not None:  # an optional table (metrics/schema.py OPTIONAL_TABLES)
             tables["timespace"] = self.stepper.timespace.table(job.job_id)

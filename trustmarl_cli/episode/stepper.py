@@ -14,6 +14,12 @@ that need the full state run every `scenario.decision_interval_s` (1 s by
 default); a controller may ask for decisions more often (`decision_interval_s`
 on the controller, a divisor of the scenario's), and then gets light states
 in between (`TrafficState.human` is None, nothing but its CAVs is commanded).
+
+Between a controller's decisions its accelerations are held (one setAcceleration
+with the interval as duration), or, where `Actions.ramp` asks for it (the learned
+methods), ramped: re-sent at every 0.1 s step on a line from the CAV's realised
+acceleration at the decision to the command, reached at the interval's last step
+(`_Ramp`; docs/decisions/learning.md, 'Decision rate').
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
+from trustmarl_cli.metrics.shield import ShieldCounts
 from trustmarl_cli.metrics.timespace import TimespaceRecorder
 from trustmarl_cli.metrics.trust_totals import TrustTotals
 from trustmarl_cli.metrics.zone import merge_zone_bounds
@@ -170,6 +177,67 @@ class _Decision:
     hold_s: float
 
 
+@dataclass
+class _Ramp:
+    """CAV accelerations ramping over one controller interval of `steps` simulation steps: step j (1..steps)
+    commands a0 + (a1 - a0) j / steps, a0 the realised acceleration at the decision, a1 the command.
+
+    Each value is sent for one step (the speed line restarts from the realised speed every step, so a step
+    SUMO's safe speed cut short is not made up for later). Of the commands a_j the speed change over the
+    interval is their sum, so the mean acceleration is a0 + (a1 - a0)(steps + 1)/(2 steps): `command_for`
+    inverts that, giving the ramp target a realised mean corresponds to (what ran, in action terms).
+    """
+
+    ids: list[str]
+    slots: np.ndarray
+    start: np.ndarray  # a0 [m/s^2]
+    target: np.ndarray  # a1 [m/s^2]
+    steps: int
+    sent: int = 0  # steps commanded so far
+
+    def next_values(self) -> np.ndarray:
+        return self.start + (self.target - self.start) * (self.sent / self.steps)
+
+    def forget(self, arrived: set[str]) -> None:
+        keep = np.array([veh_id not in arrived for veh_id in self.ids], dtype=bool)
+        if not keep.all():
+            self.ids = [veh_id for veh_id, kept in zip(self.ids, keep) if kept]
+            self.slots, self.start, self.target = self.slots[keep], self.start[keep], self.target[keep]
+
+    def command_for(self, slots: np.ndarray, realised: np.ndarray) -> np.ndarray:
+        """The ramp target whose ramp gives each realised mean acceleration, for the ramped `slots`; others
+        keep their realised value (a held command's mean is the command) [m/s^2]."""
+        out = np.asarray(realised, dtype=float).copy()
+        if not self.slots.size:
+            return out
+        order = np.argsort(self.slots, kind="stable")
+        at = np.minimum(np.searchsorted(self.slots[order], slots), self.slots.size - 1)
+        ramped = self.slots[order[at]] == slots
+        start = self.start[order[at[ramped]]]
+        out[ramped] = start + (out[ramped] - start) * (2.0 * self.steps / (self.steps + 1.0))
+        return out
+
+
+@dataclass(frozen=True)
+class _Probe:
+    """The CAVs of one commanded decision with a policy proposal, kept until the next decision reads them."""
+
+    time_s: float
+    slots: np.ndarray
+    speed: np.ndarray  # v(t) [m/s]
+    proposed: np.ndarray  # the policy's acceleration [m/s^2]
+
+
+@dataclass(frozen=True)
+class ExecutedAccel:
+    """What ran at the last decision with a policy proposal, per CAV of that decision (its CAV order)."""
+
+    time_s: float  # when that decision was taken [s]
+    slots: np.ndarray
+    realised: np.ndarray  # (v(t+Δ) − v(t))/Δ [m/s^2]; NaN where the vehicle was not read at t+Δ
+    proposed: np.ndarray  # the policy's acceleration [m/s^2]
+
+
 class EpisodeStepper:
     """A running episode, advanced decision step by decision step (see the module docstring).
 
@@ -179,7 +247,7 @@ class EpisodeStepper:
 
     def __init__(self, session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
                  params: EpisodeParams, clock: EpisodeClock, controller_interval_s: float | None = None,
-                 rewards_every_step: bool = False):
+                 rewards_every_step: bool = False, end_crashed_cavs: bool = False):
         self.session, self.fleet, self.lanes, self.recorder = session, fleet, lanes, recorder
         self.params, self.clock = params, clock
         self.scenario = scenario = params.scenario
@@ -199,6 +267,16 @@ class EpisodeStepper:
         self._prev_jerk_sum = np.zeros(fleet.size)
         self._prev_jerk_count = np.zeros(fleet.size, dtype=np.int64)
         self._pending: _Decision | None = None
+        # The learned methods' proposals against what ran (metrics/shield.py): the realised acceleration of a
+        # decision is its speed change up to the next decision, read from the speeds `observe` reads anyway.
+        self.shield = ShieldCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s)
+        self._probe: _Probe | None = None
+        self._executed: ExecutedAccel | None = None
+        self._ramp: _Ramp | None = None  # the learned CAVs' accelerations ramping to the last decision's
+        # Training only: a CAV in a collision or starting a teleport leaves the simulation at once, its
+        # trajectory ended (`take_ended`); evaluation keeps it, and the tables count every collision.
+        self.end_crashed_cavs = end_crashed_cavs
+        self._ended: list[int] = []
 
     def _controller_every(self, interval_s: float | None) -> int:
         human_every = self.clock.human_every
@@ -234,6 +312,8 @@ class EpisodeStepper:
 
     def _step_once(self) -> None:
         session, fleet, clock = self.session, self.fleet, self.clock
+        if self._ramp is not None:
+            self._continue_ramp()
         session.step()
         self.step_count += 1
         self.time_s = time_s = self.step_count * clock.step_length_s
@@ -242,10 +322,14 @@ class EpisodeStepper:
             fleet.add(departed, time_s)
             session.hand_over_lane_changes(departed)
             self.watch.pending.extend(v for v in departed if fleet.plan.is_ramp[fleet.slot_of[v]])
+        if self.end_crashed_cavs:
+            self._end_crashed_cavs()
         arrived = session.arrived()
         if arrived:
             fleet.remove(arrived)
             self.watch.forget(set(arrived))
+            if self._ramp is not None:
+                self._ramp.forget(set(arrived))
             self.observer.departed(fleet.slots_of(arrived))
         self._accel_now = accel = session.accelerations(fleet.active_ids)
         if accel.size and accel.min() <= INVALID_READING:
@@ -258,6 +342,23 @@ class EpisodeStepper:
         if clock.wall_deadline is not None and self.step_count % 1000 == 0 and time.monotonic() > clock.wall_deadline:
             raise SimulationError(f"wall-clock budget exceeded at simulated t={time_s:g} s")
 
+    def _end_crashed_cavs(self) -> None:
+        """Remove every CAV in a collision or starting a teleport at this step (docs/decisions/learning.md,
+        'Collisions count'); SUMO lists them in this step's `arrived()`, so they leave the fleet there."""
+        colliding, teleports = self.session.colliding(), self.session.starting_teleports()
+        if not colliding and not teleports:
+            return
+        slot_of, is_cav = self.fleet.slot_of, self.fleet.plan.is_cav
+        ended = sorted(v for v in colliding.union(teleports) if is_cav[slot_of[v]])
+        if ended:
+            self.session.remove(ended)
+            self._ended.extend(slot_of[v] for v in ended)
+
+    def take_ended(self) -> np.ndarray:
+        """Slots of the CAVs removed for a collision or a teleport since the last call (`end_crashed_cavs`)."""
+        ended, self._ended = np.array(self._ended, dtype=np.int64), []
+        return ended
+
     def _collection_done(self) -> bool:
         departs = self.fleet.depart_s[self.fleet.active_slots]
         return not np.any((departs >= self.clock.warmup_s) & (departs < self.clock.end_of_collection_s))
@@ -269,6 +370,7 @@ class EpisodeStepper:
         ids, slots, accel_now = fleet.active_ids, fleet.active_slots, self._accel_now
         self._pending = None
         if not ids:
+            self._resolve_probe(slots, np.zeros(0))
             return None
         code = lanes.codes(self.session.lanes(ids))
         on_lane = lanes.corridor[code] >= 0
@@ -276,10 +378,12 @@ class EpisodeStepper:
             keep = np.flatnonzero(on_lane)
             ids, slots, code, accel_now = [ids[k] for k in keep], slots[keep], code[keep], accel_now[keep]
         if not ids:
+            self._resolve_probe(slots, np.zeros(0))
             return None
         corridor = lanes.corridor[code]
         x = lanes.offset[code] + self.session.positions(ids)
         speed = self.session.speeds(ids)
+        self._resolve_probe(slots, speed)
         geometry = scenario.geometry
         road = RoadState.build(
             corridor, x, speed, np.full(len(ids), VEHICLE_LENGTH_M),
@@ -340,6 +444,30 @@ class EpisodeStepper:
                                     rewards.cooperative[cav], rewards.total[cav])
         return rewards
 
+    def _resolve_probe(self, slots: np.ndarray, speed: np.ndarray) -> None:
+        """The realised accelerations of the last proposed decision, from the speeds of this step's vehicles."""
+        probe, self._probe = self._probe, None
+        if probe is None:
+            return
+        row_of = np.full(self.fleet.size, -1, dtype=np.int64)
+        row_of[slots] = np.arange(slots.size)
+        rows = row_of[probe.slots]
+        seen = rows >= 0
+        interval = self.time_s - probe.time_s
+        realised = np.full(probe.slots.size, np.nan)
+        if interval > 0.0:
+            realised[seen] = (speed[rows[seen]] - probe.speed[seen]) / interval
+        if self._ramp is not None:  # a ramped command's mean is not the command: the target that explains it
+            realised = self._ramp.command_for(probe.slots, realised)
+        self._executed = ExecutedAccel(probe.time_s, probe.slots, realised, probe.proposed)
+        self.shield.add(probe.time_s, realised, probe.proposed)
+
+    def take_executed(self) -> ExecutedAccel | None:
+        """What ran at the last proposed decision (read at the decision after it), once; None when not read
+        (no decision came after it: the episode ended)."""
+        executed, self._executed = self._executed, None
+        return executed
+
     # ------------------------------------------------------------------ apply
     def apply(self, actions: Actions | None) -> None:
         """Send this step's decisions: the human model for every vehicle, `actions` for the CAVs (in CAV order)."""
@@ -348,27 +476,51 @@ class EpisodeStepper:
             return
         state = pending.state
         cav_index = np.flatnonzero(state.is_cav)
+        self._ramp = None  # the last decision's ramp ended at this step
+        ramp = self._ramped(actions, cav_index.size)
+        if actions is not None and actions.proposed_accel is not None and cav_index.size:
+            self._executed = None  # the last one, if nobody took it, is not this decision's
+            self._probe = _Probe(state.time_s, state.slot[cav_index], state.road.speed[cav_index],
+                                 np.asarray(actions.proposed_accel, dtype=float))
         human = state.human
         if human is None:  # between human-model steps only the CAVs' accelerations are commanded
-            self._apply_between(pending, cav_index, actions)
+            self._apply_between(pending, cav_index, actions, ramp)
             return
         lateral, accel = human.lateral.copy(), human.accel_override.copy()
+        ramp_rows = None
         if actions is not None and cav_index.size:
             lateral[cav_index] = actions.lateral
             accel[cav_index] = actions.accel
             self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
+            if ramp is not None:
+                ramp_rows = np.zeros(lateral.size, dtype=bool)
+                ramp_rows[cav_index] = ramp
         self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
-        self._command(pending, np.arange(lateral.size), lateral, accel)
+        self._command(pending, np.arange(lateral.size), lateral, accel, ramp_rows)
 
-    def _apply_between(self, pending: _Decision, cav_index: np.ndarray, actions: Actions | None) -> None:
+    def _apply_between(self, pending: _Decision, cav_index: np.ndarray, actions: Actions | None,
+                       ramp: np.ndarray | None = None) -> None:
         """A controller step between human-model steps: only the CAVs are commanded."""
         if actions is None or not cav_index.size:
             return
         self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
-        self._command(pending, cav_index, np.asarray(actions.lateral), np.asarray(actions.accel, dtype=float))
+        self._command(pending, cav_index, np.asarray(actions.lateral), np.asarray(actions.accel, dtype=float), ramp)
 
-    def _command(self, pending: _Decision, rows: np.ndarray, lateral: np.ndarray, accel: np.ndarray) -> None:
-        """Send the lane changes (lateral != 0) and accelerations (not NaN) of the vehicles at `rows`."""
+    @staticmethod
+    def _ramped(actions: Actions | None, n_cavs: int) -> np.ndarray | None:
+        """Per CAV, whether its acceleration ramps (`Actions.ramp`): where the command is the controller's own
+        (its `proposed_accel`; a binding game cap holds as a game method's plan does). None: none ramps."""
+        if actions is None or not actions.ramp or not n_cavs:
+            return None
+        if actions.proposed_accel is None:
+            return np.ones(n_cavs, dtype=bool)
+        return np.asarray(actions.accel, dtype=float) == np.asarray(actions.proposed_accel, dtype=float)
+
+    def _command(self, pending: _Decision, rows: np.ndarray, lateral: np.ndarray, accel: np.ndarray,
+                 ramp: np.ndarray | None = None) -> None:
+        """Send the lane changes (lateral != 0) and accelerations (not NaN) of the vehicles at `rows`: held for
+        `hold_s`, or, where `ramp` (per row) is True, ramped over the controller's interval (`_Ramp`, sent from
+        the next step on, one value per step)."""
         ids, code = pending.ids, pending.code
         changing = lateral != 0
         if changing.any():
@@ -376,5 +528,21 @@ class EpisodeStepper:
             self.session.change_lanes([ids[k] for k in who], self.lanes.index[code[who]] + lateral[changing],
                                       pending.hold_s)
         sent = ~np.isnan(accel)
-        if sent.any():
-            self.session.set_accelerations([ids[k] for k in rows[sent]], accel[sent], pending.hold_s)
+        ramped = sent & ramp if ramp is not None else np.zeros(sent.size, dtype=bool)
+        held = sent & ~ramped
+        if held.any():
+            self.session.set_accelerations([ids[k] for k in rows[held]], accel[held], pending.hold_s)
+        if ramped.any():
+            who, state = rows[ramped], pending.state
+            start = state.accel[who] if state.accel is not None else np.zeros(who.size)
+            self._ramp = _Ramp([ids[k] for k in who], state.slot[who], np.asarray(start, dtype=float),
+                               accel[ramped], self.controller_every)
+
+    def _continue_ramp(self) -> None:
+        """Before a simulation step: the ramping accelerations of this step, each sent for one step."""
+        ramp = self._ramp
+        ramp.sent += 1
+        if ramp.sent > ramp.steps:
+            self._ramp = None
+        elif ramp.ids:
+            self.session.set_accelerations(ramp.ids, ramp.next_values(), self.clock.step_length_s)

@@ -25,27 +25,35 @@ class LearnerConfig:
     batch_size: int = 64
     """Windows per gradient update (Table 2) [-]."""
     gamma: float = 0.95
-    """Discount factor γ of Eq 6 (Table 2) [-]."""
+    """Discount factor γ of Eq 6 (Table 2), per decision: at the default 1 s decisions
+    (`ScenarioSpec.policy_decision_interval_s`) a horizon 1/(1 - γ) of about 20 decisions, 20 s, which
+    spans a merge with gap creation (5-15 s); at 0.1 s decisions it would be 2 s [-]."""
     lr: float = 3e-4
     """Ours: Adam learning rate of actors, critics and entropy temperatures [-]."""
     hidden: int = 64
     """Ours: LSTM hidden size and width of every MLP layer [units]."""
     history_k: int = 10
-    """Ours: history window k of Eq 15 (decision steps; 1 s at 10 Hz) [steps]."""
+    """Ours: history window k of Eq 15, in decisions: the sliding window the policy is trained and acts
+    on (`learn.window`); 10 s of history at the default 1 s decisions (1 s at 0.1 s) [steps]."""
     max_neighbours: int = 8
     """Ours: neighbour CAVs within d_s the centralized critic pools, nearest first (M) [-]."""
     tau_polyak: float = 0.005
     """Ours: Polyak factor of the target critics, θ' <- τθ + (1-τ)θ' (SAC, MADDPG) [-]."""
-    updates_per_step: float = 0.25
+    updates_per_step: float = 1.0
     """Ours: off-policy update-to-data ratio, gradient updates per environment decision step
-    (one step = every CAV acting once) [updates/step]."""
+    (one step = every CAV acting once). At least 1, so that a transition is sampled more than about
+    once before it leaves the buffer (0.25 until 0.4.0; docs/decisions/learning.md) [updates/step]."""
     warmup_steps: int = 1_000
     """Ours: decision steps collected before the first off-policy update; actions are
     drawn from the (untrained) policy meanwhile [steps]."""
-    a_max_mps2: float = 1.5
-    """Ours: bound of the longitudinal action a_long in [-a_max, a_max] (Section 3.1.2). Equal to
-    the IDM comfortable deceleration b of Table 2: SUMO's followers keep gaps assuming a leader
-    brakes no harder than b [m/s^2]."""
+    accel_min_mps2: float = -4.0
+    """Lower end of the longitudinal action a_long: -b_safe, MOBIL's safe deceleration (Table 2). The
+    actor maps tanh's [-1, 1] affinely onto [accel_min, accel_max]: a = lo + (tanh(u) + 1)/2 (hi - lo),
+    i.e. mid + half tanh(u) (networks.squash). SUMO runs it unclipped: speedMode 27 lifts the clamp at
+    the vType's decel (sim/session.py), and -4 is within its emergencyDecel of 9 [m/s^2]."""
+    accel_max_mps2: float = 1.0
+    """Upper end of a_long: IDM's maximum acceleration a (Table 2), the CAV vType's `accel`, so that SUMO
+    never clips a command (docs/decisions/learning.md, 'Action range') [m/s^2]."""
     grad_clip: float = 10.0
     """Ours: global gradient-norm clip of every optimizer step [-]."""
     # SAC
@@ -58,7 +66,8 @@ class LearnerConfig:
     """Target entropy of the longitudinal head, -dim(A_long) (Haarnoja 2018) [nats]."""
     # MADDPG
     exploration_noise: float = 0.1
-    """Ours: std of the Gaussian exploration noise on the longitudinal action, share of a_max (MADDPG) [-]."""
+    """Ours: std of the Gaussian exploration noise on the longitudinal action, share of the range's
+    half-width (accel_max - accel_min)/2 (MADDPG) [-]."""
     gumbel_temperature: float = 1.0
     """Ours: Gumbel-softmax temperature of the lateral action (MADDPG, Lowe 2017) [-]."""
     # PPO / A2C
@@ -93,7 +102,8 @@ class LearnerConfig:
             "tau_polyak": 0.0 < self.tau_polyak <= 1.0,
             "updates_per_step": self.updates_per_step > 0.0,
             "warmup_steps": self.warmup_steps >= 0,
-            "a_max_mps2": self.a_max_mps2 > 0.0,
+            "accel_min_mps2": math.isfinite(self.accel_min_mps2) and self.accel_min_mps2 < self.accel_max_mps2,
+            "accel_max_mps2": math.isfinite(self.accel_max_mps2),
             "grad_clip": self.grad_clip > 0.0,
             "init_alpha": self.init_alpha > 0.0,
             "lateral_entropy_ratio": 0.0 <= self.lateral_entropy_ratio <= 1.0,
@@ -113,12 +123,27 @@ class LearnerConfig:
         if bad:
             raise ValueError(f"LearnerConfig: out of range: {', '.join(bad)}")
 
+    @property
+    def accel_range(self) -> tuple[float, float]:
+        """(accel_min, accel_max), the longitudinal action range [m/s^2]."""
+        return self.accel_min_mps2, self.accel_max_mps2
+
     def to_dict(self) -> dict:
         return asdict(self)
 
     @staticmethod
     def from_dict(values: dict) -> LearnerConfig:
-        """Inverse of `to_dict`; unknown keys are an error (ValueError naming them)."""
+        """Inverse of `to_dict`; unknown keys are an error (ValueError naming them).
+
+        A config written before 0.4.0 has the symmetric bound `a_max_mps2` instead of the range: it
+        becomes [-a_max, a_max], so that its policies load and act as they were trained.
+        """
+        values = dict(values)
+        if "a_max_mps2" in values:
+            if "accel_min_mps2" in values or "accel_max_mps2" in values:
+                raise ValueError("LearnerConfig: a_max_mps2 (before 0.4.0) together with accel_min/max_mps2")
+            a_max = float(values.pop("a_max_mps2"))
+            values.update(accel_min_mps2=-a_max, accel_max_mps2=a_max)
         known = {f.name for f in fields(LearnerConfig)}
         unknown = sorted(set(values) - known)
         if unknown:

@@ -1,21 +1,24 @@
 """Networks shared by the four learners: the LSTM encoder (Eqs 15-16), the hybrid action heads
 (Section 3.1.2) and the centralized critics (CTDE).
 
-One encoder, two uses with identical weights:
-- training: `Encoder.forward(window [B, k, D], valid [B, k])` runs the cell over a window whose
-  short histories are LEFT-padded; padded steps leave the state at zero, so a window that starts
-  at a vehicle's first decision encodes exactly as the recurrent inference does;
-- inference: `Encoder.step(obs [n, D], (h, c))`, one LSTMCell step per decision for all agents,
-  the hidden state carried per vehicle slot (policy.py).
+One encoder, one use in training and acting: `Encoder.forward(window [B, k, D], valid [B, k])` runs
+the cell from a zero state over the last k decisions (Eq 15's o_i^{t-k:t}, a sliding history),
+short histories LEFT-padded; padded steps leave the state at zero, so a window that starts at a
+vehicle's first decision encodes as the cell stepped over its decisions so far. The learner's
+updates encode replay windows (replay.py), the trainer's acting and the controllers' inference
+(policy.py, in numpy) encode the same windows kept per agent (window.py): the policy acts on what
+it was trained on. `Encoder.step` is one cell step (tests).
 
 Lateral action indices: 0 keep, 1 left, 2 right; masked actions get -inf logits. The longitudinal
-action is a = a_max tanh(u), u ~ N(μ, σ) (squashed Gaussian) or u = μ (deterministic).
+action is a = squash(u) = lo + (tanh(u) + 1)/2 (hi - lo) = mid + half tanh(u) over the config's range
+[lo, hi] = [accel_min, accel_max], u ~ N(μ, σ) (squashed Gaussian) or u = μ (deterministic).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -25,7 +28,7 @@ from trustmarl_cli.learn.config import N_LATERAL
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # bounds of the Gaussian head's log σ (CleanRL's SAC) [-]
 _TANH_EPS = 1e-6  # keeps log(1 - tanh²) finite [-]
 _LOG_2PI = math.log(2.0 * math.pi)
-N_ACTION_FEATURES = N_LATERAL + 1  # one-hot lateral + a_long / a_max
+N_ACTION_FEATURES = N_LATERAL + 1  # one-hot lateral + a_long rescaled to [-1, 1]
 
 State = tuple[torch.Tensor, torch.Tensor]  # (h, c), each [n, H]
 
@@ -47,9 +50,14 @@ class Encoder(nn.Module):
         return self.cell(obs, state)
 
     def forward(self, window: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        """Encode left-padded windows [B, k, D] (valid [B, k], True on real steps) -> h [B, H]."""
+        """Encode left-padded windows [B, k, D] (valid [B, k], True on real steps) -> h [B, H].
+
+        Leading steps that are padding in every window are skipped: they would leave the state at zero.
+        """
         h, c = self.zero_state(window.shape[0])
-        for t in range(window.shape[1]):
+        real = valid.any(0)
+        first = int(real.to(torch.int8).argmax()) if bool(real.any()) else window.shape[1]
+        for t in range(first, window.shape[1]):
             h_new, c_new = self.cell(window[:, t], (h, c))
             keep = valid[:, t : t + 1]
             h, c = torch.where(keep, h_new, h), torch.where(keep, c_new, c)
@@ -117,16 +125,41 @@ def gumbel_softmax_hard(logits: torch.Tensor, temperature: float, generator: tor
     return hard + soft - soft.detach()
 
 
-def squashed_log_prob(mean: torch.Tensor, log_std: torch.Tensor, u: torch.Tensor, a_max: float) -> torch.Tensor:
-    """log π(a) of a = a_max tanh(u), u ~ N(mean, σ): Gaussian log-density minus log|da/du| [B]."""
+AccelRange = tuple[float, float]  # (lo, hi) of the longitudinal action [m/s^2] (LearnerConfig.accel_range)
+
+
+def squash(u, accel_range: AccelRange):
+    """a = lo + (tanh(u) + 1)/2 (hi - lo) = mid + half tanh(u): tanh's [-1, 1] onto [lo, hi] (torch or numpy)."""
+    lo, hi = accel_range
+    return 0.5 * (hi + lo) + 0.5 * (hi - lo) * (torch.tanh(u) if isinstance(u, torch.Tensor) else np.tanh(u))
+
+
+def rescale(accel: torch.Tensor, accel_range: AccelRange) -> torch.Tensor:
+    """(a - mid) / half: an acceleration of [lo, hi] as a value of [-1, 1] (the critics' action input)."""
+    lo, hi = accel_range
+    return (accel - 0.5 * (hi + lo)) / (0.5 * (hi - lo))
+
+
+def neutral_u(accel_range: AccelRange) -> float:
+    """The u with squash(u) = 0 m/s^2 (0 when 0 is not strictly inside the range)."""
+    lo, hi = accel_range
+    return math.atanh(-(hi + lo) / (hi - lo)) if lo < 0.0 < hi else 0.0
+
+
+def squashed_log_prob(mean: torch.Tensor, log_std: torch.Tensor, u: torch.Tensor,
+                      accel_range: AccelRange) -> torch.Tensor:
+    """log π(a) of a = squash(u), u ~ N(mean, σ): Gaussian log-density minus log|da/du| [B],
+    da/du = half (1 - tanh²)."""
+    half = 0.5 * (accel_range[1] - accel_range[0])
     gauss = -0.5 * (((u - mean) / log_std.exp()) ** 2 + 2.0 * log_std + _LOG_2PI)
-    return gauss - torch.log(a_max * (1.0 - torch.tanh(u) ** 2) + _TANH_EPS)
+    return gauss - torch.log(half * (1.0 - torch.tanh(u) ** 2) + _TANH_EPS)
 
 
-def sample_squashed(mean: torch.Tensor, log_std: torch.Tensor, a_max: float, generator: torch.Generator | None):
-    """Reparameterized draw: (a [B] in [-a_max, a_max], u [B], log π(a) [B])."""
+def sample_squashed(mean: torch.Tensor, log_std: torch.Tensor, accel_range: AccelRange,
+                    generator: torch.Generator | None):
+    """Reparameterized draw: (a [B] in [lo, hi], u [B], log π(a) [B])."""
     u = mean + log_std.exp() * torch.randn(mean.shape, generator=generator)
-    return a_max * torch.tanh(u), u, squashed_log_prob(mean, log_std, u, a_max)
+    return squash(u, accel_range), u, squashed_log_prob(mean, log_std, u, accel_range)
 
 
 def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
@@ -153,10 +186,10 @@ class NeighbourPool(nn.Module):
         return torch.cat([mean, torch.where(m.any(1), biggest, torch.zeros_like(biggest))], dim=-1)
 
 
-def action_features(lateral: torch.Tensor, accel: torch.Tensor, a_max: float) -> torch.Tensor:
-    """[..., 4]: one-hot lateral index and a_long / a_max."""
+def action_features(lateral: torch.Tensor, accel: torch.Tensor, accel_range: AccelRange) -> torch.Tensor:
+    """[..., 4]: one-hot lateral index and a_long rescaled to [-1, 1] (`rescale`; a / a_max when symmetric)."""
     return torch.cat([F.one_hot(lateral.clamp(min=0), N_LATERAL).to(accel.dtype),
-                      (accel / a_max).unsqueeze(-1)], dim=-1)
+                      rescale(accel, accel_range).unsqueeze(-1)], dim=-1)
 
 
 class QCritic(nn.Module):
@@ -165,19 +198,19 @@ class QCritic(nn.Module):
     features() runs the encoder and the pooling (action-independent), head() adds a_long.
     """
 
-    def __init__(self, obs_dim: int, hidden: int, a_max: float):
+    def __init__(self, obs_dim: int, hidden: int, accel_range: AccelRange):
         super().__init__()
-        self.a_max = a_max
+        self.accel_range = accel_range
         self.encoder = Encoder(obs_dim, hidden)
         self.pool = NeighbourPool(obs_dim + N_ACTION_FEATURES, hidden)
         self.q = mlp(3 * hidden + 1, hidden, N_LATERAL)
 
     def features(self, window, valid, nb_obs, nb_lateral, nb_accel, nb_mask) -> torch.Tensor:
-        nb = torch.cat([nb_obs, action_features(nb_lateral, nb_accel, self.a_max)], dim=-1)
+        nb = torch.cat([nb_obs, action_features(nb_lateral, nb_accel, self.accel_range)], dim=-1)
         return torch.cat([self.encoder(window, valid), self.pool(nb, nb_mask)], dim=-1)
 
     def head(self, features: torch.Tensor, accel: torch.Tensor) -> torch.Tensor:
-        return self.q(torch.cat([features, (accel / self.a_max).unsqueeze(-1)], dim=-1))
+        return self.q(torch.cat([features, rescale(accel, self.accel_range).unsqueeze(-1)], dim=-1))
 
 
 class VCritic(nn.Module):

@@ -39,7 +39,7 @@ class AgentSteps:
     mask: np.ndarray  # [n, 3] bool, allowed lateral actions
     lateral: np.ndarray  # [n] action index 0 keep, 1 left, 2 right
     accel: np.ndarray  # [n] longitudinal action [m/s^2]
-    raw_accel: np.ndarray  # [n] pre-squash u with accel = a_max tanh(u) (`extras["raw_accel"]` of act())
+    raw_accel: np.ndarray  # [n] pre-squash u with accel = squash(u) (networks.py; `extras["raw_accel"]` of act())
     reward: np.ndarray  # [n] reward of the step (Eq 7)
     done: np.ndarray  # [n] bool, the step ended the agent's task (terminal)
     neighbours: np.ndarray  # [n, M] positions of the critic neighbours in this step, -1 padding

@@ -73,6 +73,9 @@ EPISODES_SCHEMA = pa.schema(
         ("recovery_horizon_s", pa.float64()),
         ("recovery_time_s", pa.float64()),
         ("recovery_status", pa.string()),  # "recovered" | "no drop" | "> horizon" | "no data" | ""
+        # Share of the learned CAVs' decisions of the collection window whose realised acceleration differs from
+        # the policy's by more than 0.1 m/s^2 (metrics/shield.py); NaN for the other methods (version 0.4.0)
+        ("shield_share", pa.float64()),
     ]
 )
 
@@ -172,6 +175,20 @@ TABLE_SCHEMAS: dict[str, pa.Schema] = {
     "trust": TRUST_SCHEMA,
     "timespace": TIMESPACE_SCHEMA,
 }
+
+ADDED_COLUMNS: dict[str, dict[str, object]] = {"episodes": {"shield_share": float("nan")}}
+"""Columns added to a table after results were first written, with the value a file written before them
+reads as. Such a file still conforms (run/store.py `check_table_files`) and loads (report/load.py) where its
+columns are the table's without these, in order; new files always hold them (docs/metrics.md)."""
+
+
+def without_added_columns(table: str) -> pa.Schema:
+    """The schema of `table` as files written before its ADDED_COLUMNS hold it."""
+    schema = TABLE_SCHEMAS[table]
+    for name in ADDED_COLUMNS.get(table, {}):
+        schema = schema.remove(schema.get_field_index(name))
+    return schema
+
 
 OPTIONAL_TABLES: frozenset[str] = frozenset({"timespace"})
 """Tables a job writes only when its spec asks for them. Whether a job wrote one is recorded in its

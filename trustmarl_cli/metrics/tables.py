@@ -226,14 +226,19 @@ TRUST_MEANS = ("mean_lambda", "mean_reward_self", "mean_reward_coop", "mean_rewa
 def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sumo_out: EpisodeOutputs,
                  routes: RouteGeometry, simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str,
                  trust_means: dict[str, float] | None = None,
-                 trust_intervals: dict[str, np.ndarray] | None = None) -> dict[str, pa.Table]:
-    """The four tables of one episode; without trust results the reward columns are NaN and `trust` is empty."""
+                 trust_intervals: dict[str, np.ndarray] | None = None,
+                 shield_share: float = float("nan")) -> dict[str, pa.Table]:
+    """The four tables of one episode; without trust results the reward columns are NaN and `trust` is empty.
+
+    `shield_share`: the learned methods' share of shielded decisions (metrics/shield.py); NaN for the others.
+    """
     vehicles = vehicle_columns(job, roster, recorder, sumo_out, routes)
     flows = flow_rows(job, sumo_out.loops)
     episode = episode_row(job, vehicles, flows, sumo_out, simulated_s, wall_time_s, code_version, sumo_version)
     episode.update({name: float("nan") for name in TRUST_MEANS})
     episode.update(trust_means or {})
     episode.update(recovery_columns(job, flows))
+    episode["shield_share"] = float(shield_share)
     n_vehicles = len(vehicles["vehicle_id"])
     n_flows = len(flows["group"])
     trust = trust_intervals or {name: [] for name in TRUST_SCHEMA.names if name != "job_id"}

@@ -15,7 +15,9 @@ candidate file is checked with `pq.read_schema` first:
 - a file whose footer cannot be read (corrupted, truncated, not Parquet) is skipped;
 - a file that lacks a column of the table's schema, holds one with another type,
   or holds a partition key inside the file (keys belong in the path) is skipped
-  as foreign;
+  as foreign; a column added after results were first written
+  (`metrics.schema.ADDED_COLUMNS`, e.g. `episodes.shield_share`) may be missing:
+  an older file reads it as the column's default (NaN);
 - a `.parquet` file outside the `method=/penetration=/density=/seed=` layout, or
   with a key that does not parse (`seed=x`), is skipped.
 
@@ -45,7 +47,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import ResultsError
-from trustmarl_cli.metrics.schema import PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import ADDED_COLUMNS, PARTITION_SCHEMA, TABLE_SCHEMAS
 from trustmarl_cli.errors import first_line, names_listed
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
@@ -70,12 +72,16 @@ def load_table(results_dir: Path, table: str, *, warnings_out: list[str] | None 
     problems: list[str] = []
     good: list[Path] = []
     for path in _candidate_files(table_dir):
-        problem = _check_file(path, table_dir, schema)
+        problem = _check_file(path, table_dir, schema, ADDED_COLUMNS.get(table, {}))
         if problem is None:
             good.append(path)
         else:
             problems.append(f"skipped {path.relative_to(results_dir).as_posix()}: {problem}")
     frame = _read(good, table_dir, schema, results_dir, problems) if good else None
+    if frame is not None:  # files written before a column was added read as its default (NaN)
+        for name, default in ADDED_COLUMNS.get(table, {}).items():
+            if default == default:  # noqa: PLR0124 - a NaN default needs no filling: pyarrow reads nulls as NaN
+                frame[name] = frame[name].fillna(default)
     hint = _REPAIR_HINT.format(dir=results_dir.as_posix())
     _report([problem + hint for problem in problems], warnings_out)
     if frame is None or frame.empty:
@@ -100,8 +106,11 @@ def _candidate_files(table_dir: Path) -> list[Path]:
     return sorted(found)
 
 
-def _check_file(path: Path, table_dir: Path, schema: pa.Schema) -> str | None:
-    """Why `path` cannot be read as a file of `schema` in the hive layout, or None if it can."""
+def _check_file(path: Path, table_dir: Path, schema: pa.Schema, added=()) -> str | None:
+    """Why `path` cannot be read as a file of `schema` in the hive layout, or None if it can.
+
+    `added`: the table's columns that files written before they were added lack (metrics/schema.py ADDED_COLUMNS).
+    """
     layout_problem = _check_layout(path.relative_to(table_dir).parts[:-1])
     if layout_problem is not None:
         return layout_problem
@@ -109,13 +118,13 @@ def _check_file(path: Path, table_dir: Path, schema: pa.Schema) -> str | None:
         found = pq.read_schema(path)
     except (pa.ArrowException, OSError) as exc:
         return f"not a readable Parquet file ({first_line(exc)})"
-    missing = [field.name for field in schema if field.name not in found.names]
+    missing = [field.name for field in schema if field.name not in found.names and field.name not in added]
     if missing:
         return f"foreign file, lacks column(s) {names_listed(missing)} of this table"
     wrong = [
         f"{field.name} is {found.field(field.name).type}, expected {field.type}"
         for field in schema
-        if not found.field(field.name).type.equals(field.type)
+        if field.name in found.names and not found.field(field.name).type.equals(field.type)
     ]
     if wrong:
         return f"foreign file, {names_listed(wrong)}"

@@ -36,7 +36,13 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import OutputError, first_line, names_listed
 from trustmarl_cli.files import atomic_write, fsync_dir, remove_temps
-from trustmarl_cli.metrics.schema import OPTIONAL_TABLES, PARTITION_SCHEMA, REQUIRED_TABLES, TABLE_SCHEMAS
+from trustmarl_cli.metrics.schema import (
+    OPTIONAL_TABLES,
+    PARTITION_SCHEMA,
+    REQUIRED_TABLES,
+    TABLE_SCHEMAS,
+    without_added_columns,
+)
 from trustmarl_cli.spec.models import JobSpec
 
 MARKER_TABLE = "episodes"
@@ -161,7 +167,8 @@ def check_table_files(job_id: str, paths: Mapping[str, Path]) -> JobCheck:
     """Check one job's files, one per table, from their footers alone (the data is never read).
 
     Each file must exist, have a readable Parquet footer, hold exactly its
-    table's schema (metrics/schema.py) and only rows of `job_id` (the job_id
+    table's schema (metrics/schema.py; or that schema without its ADDED_COLUMNS, a file written
+    before they were added) and only rows of `job_id` (the job_id
     column's footer statistics). The row counts must agree with the episodes
     file: one episode row, `vehicles` rows = `n_vehicles` (from the footer
     statistics of that column), and every table's rows = the counts the store
@@ -198,7 +205,9 @@ def _check_footer(path: Path, table: str, job_id: str) -> tuple[pq.FileMetaData 
     except (pa.ArrowException, OSError) as exc:
         return None, Problem(path, f"not a readable Parquet file ({first_line(exc)})", job_id)
     expected = TABLE_SCHEMAS[table]
-    if not found.equals(expected, check_metadata=False):
+    # A file written before a column was added (metrics/schema.py ADDED_COLUMNS) is a finished job all the same.
+    if not found.equals(expected, check_metadata=False) and not found.equals(without_added_columns(table),
+                                                                             check_metadata=False):
         other = [name for name, schema in TABLE_SCHEMAS.items() if found.equals(schema, check_metadata=False)]
         if other:
             return None, Problem(path, f"holds a {other[0]} table, not {table}", job_id)

@@ -18,8 +18,16 @@ from trustmarl_cli.sim.network import sumo_binary
 # laneChangeMode 512: no lane change of SUMO's own; a commanded change still
 # respects other drivers' safe gaps and adapts the ego's speed (sumo-facts).
 EXTERNAL_LANE_CHANGES = 512
-# speedMode 31: all safety checks on, so SUMO's IDM bounds commanded accelerations.
-SAFE_SPEED_MODE = 31
+# speedMode 27 = 31 - 4, for every vehicle (only a vehicle under a speed command feels it: CAVs, yielding
+# humans). Bits (SUMO's Influencer::setSpeedMode): 1 safe speed, 2 maximum acceleration, 4 maximum
+# deceleration, 8 right of way, 16 brake for red lights. Bit 4 clamps a commanded vehicle's next speed to
+# v - decel*dt *after* the safe speed is applied (`influenceSpeed`: min(vSafe), min(vMax), then max(vMin)), so
+# with it a commanded vehicle could never brake harder than b = 1.5 m/s^2 (Table 2), not even to its safe
+# speed, while an uncommanded one brakes up to emergencyDecel there (MSCFModel::finalizeSpeed). Near capacity
+# that gave thousands of rear-end collisions (docs/decisions/scenario.md, 'Braking that SUMO allows'). Without
+# it the safe speed still caps every command and the command itself is not clipped at -decel, so the learned
+# range [-b_safe, a] = [-4, 1] m/s^2 runs as commanded; bit 2 still clips it at the vType's accel.
+SAFE_SPEED_MODE = 27
 # libsumo's INVALID_DOUBLE_VALUE: what a getter returns where SUMO has no value, e.g. the acceleration of a
 # vehicle in a collision or being teleported. At or below it a reading is no measurement.
 INVALID_READING = -1073741824.0
@@ -73,6 +81,22 @@ class SumoSession:
 
     def arrived(self) -> tuple[str, ...]:
         return self._sumo.simulation.getArrivedIDList()
+
+    def colliding(self) -> set[str]:
+        """Vehicles in a collision at this step, colliders and victims. Under `--collision.action warn`
+        a pair that stays overlapping is reported again at every step (getCollidingVehiclesIDList is
+        empty under warn; getCollisions is not)."""
+        found = self._sumo.simulation.getCollisions()
+        return {v for c in found for v in (c.collider, c.victim)} if found else set()
+
+    def starting_teleports(self) -> tuple[str, ...]:
+        return self._sumo.simulation.getStartingTeleportIDList()
+
+    def remove(self, ids: Sequence[str]) -> None:
+        """Take these vehicles out of the simulation now; they are in `arrived()` of this same step."""
+        remove = self._sumo.vehicle.remove
+        for veh_id in ids:
+            remove(veh_id)
 
     # --- reading state ---------------------------------------------------------
     def accelerations(self, ids: Sequence[str]) -> np.ndarray:

@@ -179,6 +179,10 @@ class TrustSpec(_Frozen):
     initial_trust: float = Field(0.5, ge=0.0, le=1.0, description="T_ij(0) (Table 2) [-]")
     alpha_hat: float = Field(0.6, gt=0.0, lt=1.0, description="α̂, smoothing factor of Eq 17 (Table 2) [-]")
     tau: float = Field(0.4, ge=0.0, lt=1.0, description="τ, trust threshold of Eqs 13 and 19 (Table 2) [-]")
+    uniform_cooperation_factor: float = Field(
+        0.18, ge=0.0, le=1.0,
+        description="λ of Eq 7 for marl and marl-gt (uniform Eq 12 weights): the mean λ of Eq 13 that trust-marl "
+                    "measures in training (bench/cooperation_factor.py) [-]")
     evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
 
 
@@ -323,8 +327,11 @@ class ScenarioSpec(_Frozen):
     )
     trust: TrustSpec = Field(default_factory=TrustSpec)
     policy_decision_interval_s: float = Field(
-        0.1, gt=0.0, le=5.0,
-        description="decision interval of the learned methods' longitudinal actions (paper: 10 Hz) [s]",
+        1.0, gt=0.0, le=5.0,
+        description="decision interval of the learned methods: acceleration and lane change together; unset: "
+        "decision_interval_s (the game step). A whole number of steps dividing decision_interval_s (0.5 and 0.1 "
+        "s selectable); lane changes still run only at the game steps. The paper fixes no decision rate (its "
+        "10 Hz is the CAVs' communication rate, Section 5.1) [s]",
     )
     sim_time_budget_s: float | None = Field(
         None, gt=0.0, description="abort the episode when simulated time exceeds this [s]; None: no budget"
@@ -357,11 +364,23 @@ class ScenarioSpec(_Frozen):
                 data.pop("lane_end_gap_acceptance", None)
         return data
 
+    @model_validator(mode="before")
+    @classmethod
+    def _policy_decides_at_the_game_step(cls, data):
+        """An unset policy_decision_interval_s is decision_interval_s, whatever that is set to."""
+        if isinstance(data, dict) and "policy_decision_interval_s" not in data and "decision_interval_s" in data:
+            return {**data, "policy_decision_interval_s": data["decision_interval_s"]}
+        return data
+
     @model_validator(mode="after")
     def _decision_is_whole_steps(self) -> ScenarioSpec:
         ratio = self.decision_interval_s / self.step_length_s
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError("decision_interval_s must be a whole multiple of step_length_s")
+        steps = self.policy_decision_interval_s / self.step_length_s
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1 or round(ratio) % round(steps):
+            raise ValueError("policy_decision_interval_s must be a whole number of steps (step_length_s) "
+                             "dividing decision_interval_s")
         ratio = self.timespace.resolution_s / self.decision_interval_s
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError("timespace.resolution_s must be a whole multiple of decision_interval_s")

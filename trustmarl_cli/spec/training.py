@@ -15,7 +15,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from trustmarl_cli.spec.models import Seed, _Frozen
+from trustmarl_cli.spec.models import ScenarioSpec, Seed, _Frozen
 
 LearnedMethodName = Literal["trust-marl", "marl", "marl-gt", "noncoop-marl"]  # control.learned.LEARNED_METHODS
 AlgorithmName = Literal["masac", "maddpg", "mappo", "maa2c"]  # learn.algos.ALGORITHMS
@@ -29,7 +29,21 @@ class TrainingEpisodeSpec(_Frozen):
     merge_position_m: float = Field(1_200.0, gt=0, description="start of the acceleration lane [m]")
     warmup_s: float = Field(60.0, ge=0.0, description="simulated time before collection; agents act from the start [s]")
     duration_s: float = Field(240.0, ge=10.0, description="collection window; the episode ends with it (no drain) [s]")
-    decision_interval_s: float = Field(0.1, gt=0.0, le=10.0, description="the policy's decision interval [s]")
+    decision_interval_s: float = Field(
+        1.0, gt=0.0, le=10.0,
+        description="the policy's decision interval (the scenario's policy_decision_interval_s): the 1 s game step "
+                    "by default; 0.5 or 0.1 s decide more often, with lane changes still at the game steps [s]")
+
+    @model_validator(mode="after")
+    def _divides_the_game_step(self) -> TrainingEpisodeSpec:
+        """Refused at load, not at the first episode: the interval must fit the training scenario's steps."""
+        fields = ScenarioSpec.model_fields
+        step, game = fields["step_length_s"].default, fields["decision_interval_s"].default
+        steps = self.decision_interval_s / step
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1 or round(game / step) % round(steps):
+            raise ValueError(f"decision_interval_s must be a whole number of {step:g} s steps dividing the "
+                             f"{game:g} s game step")
+        return self
 
 
 class LearnerOverrides(_Frozen):
@@ -48,7 +62,8 @@ class LearnerOverrides(_Frozen):
     tau_polyak: float | None = None
     updates_per_step: float | None = None
     warmup_steps: int | None = None
-    a_max_mps2: float | None = None
+    accel_min_mps2: float | None = None
+    accel_max_mps2: float | None = None
     grad_clip: float | None = None
     init_alpha: float | None = None
     lateral_entropy_ratio: float | None = None

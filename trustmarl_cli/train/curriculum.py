@@ -87,6 +87,7 @@ class Progress:
     stage_steps: int = 0  # decision steps in this stage
     done_stages: list[str] = field(default_factory=list)
     total_episodes: int = 0  # episodes finished over all stages (the progress bar's count)
+    total_agent_steps: int = 0  # agent transitions stored over all stages (one per CAV per decision)
 
 
 def _scenario(setup: TrainingEpisodeSpec):
@@ -143,16 +144,22 @@ def _previous_stage_policy(spec: TrainingRun, stage: str) -> Path | None:
 
 
 def _learner_for(spec: TrainingRun, stage: str, progress: Progress):
-    """Resume from training_state.pt, else start from the previous stage's policy, else from scratch."""
+    """Resume from training_state.pt; at a stage's start, go on from the previous stage's whole training
+    state when it is here (its replay, optimizers and counters: the warm-up happens once per training,
+    not once per stage); else start from the previous stage's policy, else from scratch."""
     from trustmarl_cli.learn.algos import build_learner
     from trustmarl_cli.learn.checkpoint import TRAINING, learner_from_checkpoint, load_checkpoint
     from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
 
     paths = _paths(spec.out)
-    if paths["state"].is_file() and progress.stage == stage and progress.episode > 0:
+    if paths["state"].is_file():
         ckpt = load_checkpoint(paths["state"], expect_method=spec.method, expect_layout=OBSERVATION_LAYOUT,
                                expect_algorithm=spec.algorithm, kind=TRAINING)
-        return learner_from_checkpoint(ckpt)
+        index = STAGES.index(stage)
+        resuming = progress.stage == stage and progress.episode > 0 and ckpt.spec.stage == stage
+        continuing = progress.episode == 0 and index > 0 and ckpt.spec.stage == STAGES[index - 1]
+        if resuming or continuing:
+            return learner_from_checkpoint(ckpt)
     learner = build_learner(spec.algorithm, OBSERVATION_LAYOUT, spec.learner_config(),
                             seed=spec.seed * 10 + STAGES.index(stage))
     previous = _previous_stage_policy(spec, stage)
@@ -198,42 +205,47 @@ def _load_progress(spec: TrainingRun) -> Progress:
     return progress
 
 
-def run_training_episode(env, learner, hidden: dict) -> dict[str, float]:
+def run_training_episode(env, learner) -> dict[str, float]:
     """One SUMO episode of acting, storing and updating; returns the episode's statistics.
+
+    Each agent acts on its k-decision sliding window (`learn.window.ObservationWindows`), the window
+    its stored transition is trained on: the same observations, padded the same way at the start of
+    its chain, and a chain ends where the replay's ends (an agent gone, or a terminal transition).
 
     The env is closed however the episode ends: libsumo holds one simulation per process, and a
     simulation left open would refuse the next episode's start.
     """
     try:
-        return _training_episode(env, learner, hidden)
+        return _training_episode(env, learner)
     finally:
         env.close()
 
 
-def _training_episode(env, learner, hidden: dict) -> dict[str, float]:
-    import torch
-
+def _training_episode(env, learner) -> dict[str, float]:
     from trustmarl_cli.learn.replay import AgentSteps
+    from trustmarl_cli.learn.window import ObservationWindows
+    from trustmarl_cli.train.env import outcomes, pre_squash
 
-    zero = torch.zeros(learner.config.hidden)
+    windows = ObservationWindows(learner.config.history_k, learner.layout.dim)
     decision = env.reset()
-    total, count, updates, sums = 0.0, 0, 0, {}
+    total, common, count, updates, sums = 0.0, 0.0, 0, 0, {}
     while decision.slots.size:
         keys = decision.slots.tolist()
-        h = torch.stack([hidden.get(k, (zero, zero))[0] for k in keys])
-        c = torch.stack([hidden.get(k, (zero, zero))[1] for k in keys])
-        lateral, accel, (h, c), extras = learner.act(decision.obs, decision.mask, (h, c))
-        hidden.clear()
-        hidden.update({k: (h[i], c[i]) for i, k in enumerate(keys)})
+        window, valid = windows.push(decision.slots, decision.obs)  # agents absent now are forgotten
+        lateral, accel, extras = learner.act(window, decision.mask, valid)
         following = env.step(lateral, accel)
-        # The reward of an action is Eq 7 at the next decision; an agent gone by then reached its end.
-        reward_of = dict(zip(following.slots.tolist(), following.reward.tolist()))
-        done = np.array([k not in reward_of for k in keys])
-        reward = np.array([reward_of.get(k, 0.0) for k in keys])
-        learner.store(AgentSteps(keys=keys, obs=decision.obs, mask=decision.mask, lateral=lateral, accel=accel,
-                                 raw_accel=extras["raw_accel"], reward=reward, done=done,
+        # The reward of an action is Eq 7 at the next decision; an agent gone by then reached its end, or
+        # crashed and gets the crash reward (train/env.py `outcomes`; docs/decisions/learning.md).
+        reward, done = outcomes(keys, following)
+        # Replay holds what ran, not the proposal (docs/decisions/learning.md, 'Replay holds what ran'): the
+        # gate's lateral index and the realised acceleration read back from SUMO, in the learner's range.
+        ran = following.executed_accel.astype(np.float32)
+        learner.store(AgentSteps(keys=keys, obs=decision.obs, mask=decision.mask, lateral=following.executed_lateral,
+                                 accel=ran, raw_accel=pre_squash(ran, env.accel_range), reward=reward, done=done,
                                  neighbours=decision.neighbours))
+        windows.forget(decision.slots[done])  # a terminal row ends the agent's replay chain: its window too
         total += float(reward.sum())
+        common += float(outcomes(keys, following, common=True)[0].sum())
         count += reward.size
         while learner.ready():
             for name, value in learner.update().items():
@@ -242,8 +254,20 @@ def _training_episode(env, learner, hidden: dict) -> dict[str, float]:
         decision = following
     learner.end_episode()
     stats = {f"mean_{k}": v / updates for k, v in sums.items()} if updates else {}
-    stats.update({"episode_reward": total / max(count, 1), "agent_steps": float(count), "updates_in_episode": updates})
+    # common_return: every line's curve scored by one reward, trust-marl's Eq 7 (train/env.py Decision.common_reward)
+    stats.update({"episode_reward": total / max(count, 1), "common_return": common / max(count, 1),
+                  "agent_steps": float(count), "updates_in_episode": updates,
+                  "shield_share": env.episode.stepper.shield.share})
     return stats
+
+
+def _samples_per_transition(learner, progress: Progress) -> float:
+    """How often an agent transition has been sampled so far: gradient updates x windows per update over
+    the transitions stored (off-policy learners, one window per sampled transition; NaN for the on-policy
+    ones, which use each rollout transition `ppo_epochs` times, MAA2C once)."""
+    if learner.algorithm not in ("masac", "maddpg") or not progress.total_agent_steps:
+        return float("nan")
+    return learner.updates * learner.config.batch_size / progress.total_agent_steps
 
 
 def _trust_stats(env) -> dict[str, float]:
@@ -256,6 +280,16 @@ def _trust_stats(env) -> dict[str, float]:
     return out
 
 
+def _safety_stats(env) -> dict[str, int]:
+    """Collisions, teleports and emergency brakings of the whole training episode (warm-up included: the
+    agents act from its start), from SUMO's collision and statistic outputs read when the env closed."""
+    out = env.episode.sumo_out
+    if out is None:  # the episode did not close cleanly: nothing was read
+        return {"n_collisions": -1, "n_teleports": -1, "n_emergency_brakings": -1}
+    return {"n_collisions": len(out.collisions), "n_teleports": int(out.statistics["teleports"]),
+            "n_emergency_brakings": int(out.statistics["emergency_brakings"])}
+
+
 def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -> Progress:
     """Run (or resume) the training `spec` asks for; returns where it ended."""
     import torch
@@ -263,7 +297,7 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
     import trustmarl_cli
     from trustmarl_cli.learn.checkpoint import save_checkpoint, save_training_state
     from trustmarl_cli.spec.models import JobSpec
-    from trustmarl_cli.train.env import ArrayEnv
+    from trustmarl_cli.train.env import ArrayEnv, action_range
 
     torch.set_num_threads(1)  # same seed, same steps, same checkpoint
     spec.out.mkdir(parents=True, exist_ok=True)
@@ -275,23 +309,25 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
             continue
         if progress.stage != stage:
             progress = Progress(spec.method, spec.algorithm, spec.seed, stage, done_stages=progress.done_stages,
-                                total_episodes=progress.total_episodes)
+                                total_episodes=progress.total_episodes, total_agent_steps=progress.total_agent_steps)
         learner = _learner_for(spec, stage, progress)
         while progress.stage_steps < spec.steps:
             density, penetration, episode_seed = episode_cell(stage, spec.seed, progress.episode)
             job = JobSpec(method=spec.method, penetration=penetration, density=density, seed=episode_seed,
                           scenario=scenario, code_version=trustmarl_cli.__version__)
-            env = ArrayEnv(job, learner.config.max_neighbours)
+            env = ArrayEnv(job, learner.config.max_neighbours, action_range(learner.config),
+                           gamma=learner.config.gamma)
             started = time.perf_counter()
             before = learner.env_steps
-            stats = run_training_episode(env, learner, {})
+            stats = run_training_episode(env, learner)
             progress.episode += 1
             progress.total_episodes += 1
+            progress.total_agent_steps += int(stats["agent_steps"])
             progress.stage_steps += learner.env_steps - before
-            row = {"job_id": spec.job.job_id, "method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
+            row = {"samples_per_transition": _samples_per_transition(learner, progress),"job_id": spec.job.job_id, "method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
                    "episode": progress.episode, "density": density, "penetration": penetration,
                    "env_steps": learner.env_steps, "stage_steps": progress.stage_steps, "updates": learner.updates,
-                   "wall_s": time.perf_counter() - started, **stats, **_trust_stats(env)}
+                   "wall_s": time.perf_counter() - started, **stats, **_trust_stats(env), **_safety_stats(env)}
             _append_curves(paths["curves"], [row])
             if progress.episode % spec.checkpoint_every == 0 or progress.stage_steps >= spec.steps:
                 save_checkpoint(paths["policy"], learner, method=spec.method, stage=stage)

@@ -8,12 +8,21 @@ tables as `trustmarl run`, never a second episode loop.
 - Observation: Eq 14 (`learn.observation.build_observations`), trust inputs and
   game recommendation as the method defines them (`control.learned`).
 - Action: (lateral index 0 keep / 1 left / 2 right, [acceleration]) within
-  [-a_max, a_max] m/s^2; impossible lane changes are masked (`infos[agent]["action_mask"]`)
-  and the game or the margins gate the rest (`control.learned.LateralGate`).
+  the learner's [accel_min, accel_max] = [-4, 1] m/s^2; impossible lane changes are masked
+  (`infos[agent]["action_mask"]`) and the game or the margins gate the rest (`control.learned.LateralGate`).
 - Reward: the stepper's per-CAV rewards of Eqs 7-13, as the method weighs them.
-- Decisions every `scenario.policy_decision_interval_s` (10 Hz by default). SUMO's
-  safe-speed check stays on (speedMode 31) and collisions are recorded by SUMO
-  (`--collision.action warn`): the tables count every one honestly.
+- Decisions (acceleration and lane change) every `scenario.policy_decision_interval_s`, by
+  default the 1 s game step; the acceleration ramps in between (episode/stepper.py). SUMO's
+  safe-speed check stays on (speedMode 27: no clamp at the vType's decel, sim/session.py) and
+  collisions are recorded by SUMO (`--collision.action warn`): the tables count every one honestly.
+- A CAV in a collision or starting a teleport leaves the simulation (training only): its trajectory
+  ends, and the next Decision reports it in `ended` with `crash_reward` (`outcomes`; trust/rewards.py
+  `crash_reward`).
+- What ran: each Decision after the first carries, for the previous decision's agents (in
+  its order), the lateral action index the gate sent and the realised acceleration
+  (v(t+Δ) − v(t))/Δ read back from SUMO, clipped into the action range: the game's cap,
+  SUMO's vType limits and its safe speed are all in it. The trainer stores these in
+  replay, not the policy's proposal (PettingZoo: `infos[agent]["executed_*"]`).
 
 `ArrayEnv` is the same episode as arrays for the trainer (no per-agent dicts);
 `MergingParallelEnv` is the PettingZoo API on top of it.
@@ -27,7 +36,7 @@ from __future__ import annotations
 
 import operator
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import gymnasium
 import numpy as np
@@ -36,10 +45,11 @@ from pettingzoo import ParallelEnv
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.config import LearnerConfig
-from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_lateral_codes
+from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_action_indices, to_lateral_codes
 from trustmarl_cli.episode.loop import OpenEpisode, plan_job_demand
 from trustmarl_cli.episode.stepper import EpisodeClock
 from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.trust.rewards import crash_reward
 
 
 @dataclass(frozen=True)
@@ -52,23 +62,77 @@ class Decision:
     neighbours: np.ndarray  # [n, M] critic neighbours (positions in this order), -1 padding
     reward: np.ndarray  # [n] reward of the step that led here (Eq 7 as the method weighs it)
     game_hint: np.ndarray  # [n] the game's recommended lateral code
+    # What ran at the PREVIOUS decision, one entry per agent of that decision in its order (None after reset):
+    executed_lateral: np.ndarray | None = None  # action index the gate sent (0 keep, 1 left, 2 right)
+    executed_accel: np.ndarray | None = None  # realised acceleration in the action range [m/s^2]
+    # Agents whose trajectory ended since the previous decision in a collision or a teleport (slots; they
+    # left the simulation, so they are not in `slots`), and the reward that ends it (`crash_reward`).
+    ended: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    crash_reward: float = float("nan")
+    # [n] the common reward every method's curve is also scored by: Eq 7 with trust (λ of Eq 13, Eq 12
+    # trust-weighted), `trust-marl`'s reward, as "all baselines use the same reward structure" (Section 5.3)
+    common_reward: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def outcomes(keys, following: Decision, *, common: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(reward [n], done [n]) of the agents `keys` of a decision, read at the `following` one;
+    `common`: the common reward (`Decision.common_reward`) instead of the method's.
+
+    The reward of an action is Eq 7 at the next decision. An agent gone by then has ended: reached its
+    destination (reward 0, as the last step's reward went to the previous action), or crashed (in
+    `following.ended`: `crash_reward`, docs/decisions/learning.md, 'Collisions count').
+    """
+    values = following.common_reward if common else following.reward
+    reward_of = dict(zip(following.slots.tolist(), values.tolist()))
+    crashed = set(following.ended.tolist())
+    done = np.array([k not in reward_of for k in keys], dtype=bool)
+    reward = np.array([following.crash_reward if k in crashed else reward_of.get(k, 0.0) for k in keys],
+                      dtype=float)
+    return reward, done
+
+
+PRE_SQUASH_CLIP = 1e-6  # the executed action's rescaled value is kept this far inside ±1 before atanh [-]
+
+
+def action_range(config: LearnerConfig) -> tuple[float, float]:
+    """The learner's longitudinal action range [lo, hi] (`LearnerConfig.accel_range`) [m/s^2]."""
+    lo, hi = config.accel_range
+    return float(lo), float(hi)
+
+
+def pre_squash(accel: np.ndarray, accel_range: tuple[float, float]) -> np.ndarray:
+    """The pre-squash u of an acceleration, inverse of the actor's a = mid + half tanh(u) over `accel_range`
+    (mid and half its centre and half-width; ±a_max tanh(u) when symmetric): atanh of the rescaled value,
+    clipped PRE_SQUASH_CLIP away from ±1 so that an action at a bound has a finite u (float32)."""
+    lo, hi = accel_range
+    mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    rescaled = np.clip((np.asarray(accel, dtype=float) - mid) / half, -1.0 + PRE_SQUASH_CLIP, 1.0 - PRE_SQUASH_CLIP)
+    return np.arctanh(rescaled).astype(np.float32)
 
 
 class ArrayEnv:
     """The SUMO episode of one job, stepped decision by decision with array actions."""
 
-    def __init__(self, job: JobSpec, max_neighbours: int = 8):
+    def __init__(self, job: JobSpec, max_neighbours: int = 8, accel_range: tuple[float, float] | None = None,
+                 *, gamma: float | None = None):
+        """`accel_range`: the learner's action range (`action_range`; default: LearnerConfig's defaults). Actions
+        are clipped into it, and so is the executed acceleration each Decision reports. `gamma`: the learner's
+        discount (default LearnerConfig's), which sizes the reward ending a crashed agent (`crash_reward`)."""
         if job.method not in LEARNED_METHODS:
             raise ValueError(f"method {job.method!r} is not a learned method ({', '.join(LEARNED_METHODS)})")
         self.job = job
         self.method = LEARNED_METHODS[job.method]
         self.max_neighbours = max_neighbours
+        self.accel_range = action_range(LearnerConfig()) if accel_range is None else tuple(map(float, accel_range))
+        self.gamma = LearnerConfig().gamma if gamma is None else float(gamma)
+        self.crash_reward = float("nan")  # the episode's, set in `reset`
         self.params: EpisodeParams | None = None  # the episode's, built in `reset`
         self.gate: LateralGate | None = None
         self._stack: ExitStack | None = None
         self.episode: OpenEpisode | None = None
         self._state = None
         self._cav_index = np.zeros(0, dtype=np.int64)
+        self._mask = np.zeros((0, 3), dtype=bool)
         self.collisions_seen = 0
 
     # ------------------------------------------------------------------ lifecycle
@@ -83,10 +147,11 @@ class ArrayEnv:
         self.close()
         self.params = EpisodeParams.for_scenario(self.job.scenario)  # once per episode: gate and stepper share it
         self.gate = LateralGate(self.method, self.params)
+        self.crash_reward = crash_reward(self.params.trust, self.gamma)
         self._stack = ExitStack()
         self.episode = self._stack.enter_context(
             OpenEpisode(self.job, controller_interval_s=self.job.scenario.policy_decision_interval_s,
-                        rewards_every_step=True, params=self.params))
+                        rewards_every_step=True, params=self.params, end_crashed_cavs=True))
         return self._next_decision()
 
     def close(self) -> None:
@@ -114,11 +179,13 @@ class ArrayEnv:
                 stepper.apply(None)
                 continue
             self._state, self._cav_index = state, cav_index
-            return self._decision(state, cav_index)
+            return replace(self._decision(state, cav_index), ended=stepper.take_ended(),
+                           crash_reward=self.crash_reward)
         self._state, self._cav_index = None, np.zeros(0, dtype=np.int64)
         empty = np.zeros(0, dtype=np.int64)
         return Decision(empty, np.zeros((0, OBSERVATION_LAYOUT.dim), np.float32), np.zeros((0, 3), bool),
-                        np.zeros((0, self.max_neighbours), np.int64), np.zeros(0), np.zeros(0))
+                        np.zeros((0, self.max_neighbours), np.int64), np.zeros(0), np.zeros(0),
+                        ended=stepper.take_ended(), crash_reward=self.crash_reward)
 
     def _decision(self, state, cav_index: np.ndarray) -> Decision:
         hint = self.gate.recommend(state, cav_index)
@@ -128,17 +195,36 @@ class ArrayEnv:
         else:  # independent learners (ref [58]): no neighbour enters the critic
             neighbours = np.full((cav_index.size, self.max_neighbours), -1, dtype=np.int64)
         reward = method_rewards(self.method, state.rewards, cav_index, self.params.trust)
-        return Decision(state.slot[cav_index], obs, mask, neighbours, reward, hint)
+        self._mask = mask
+        return Decision(state.slot[cav_index], obs, mask, neighbours, reward, hint,
+                        common_reward=state.rewards.total[cav_index])
 
     def step(self, lateral_idx: np.ndarray, accel: np.ndarray) -> Decision:
-        """Apply the agents' actions (in the last Decision's order) and advance to the next decision."""
-        state, cav_index = self._state, self._cav_index
+        """Apply the agents' actions (in the last Decision's order) and advance to the next decision.
+
+        The returned Decision carries what ran for the agents acted for here (`executed_lateral`,
+        `executed_accel`): the gate's lateral index and the realised acceleration read back from SUMO at
+        the next decision, clipped into `accel_range`. An agent not read there (it arrived, is teleporting,
+        or the episode ended) reports the acceleration commanded to it (the game's cap included).
+        """
+        state, cav_index, mask = self._state, self._cav_index, self._mask
         if state is None:
             raise RuntimeError("step() after the episode ended; call reset()")
-        actions = self.gate.execute(state, cav_index, to_lateral_codes(np.asarray(lateral_idx)),
-                                    np.asarray(accel, dtype=float))
+        lo, hi = self.accel_range
+        proposal = np.clip(np.asarray(accel, dtype=float), lo, hi)
+        actions = self.gate.execute(state, cav_index, to_lateral_codes(np.asarray(lateral_idx)), proposal)
         self.episode.stepper.apply(actions)
-        return self._next_decision()
+        lateral = to_action_indices(actions.lateral)
+        # Every sent change is one the mask allows (proposed, the forced merge, a follower's escape); keep
+        # the stored index a valid action all the same (a masked one has log-probability -inf).
+        lateral = np.where(mask[np.arange(lateral.size), lateral], lateral, 0)
+        commanded = np.where(np.isnan(actions.accel), proposal, actions.accel)
+        following = self._next_decision()
+        ran = self.episode.stepper.take_executed()
+        realised = commanded
+        if ran is not None:
+            realised = np.where(np.isnan(ran.realised), commanded, ran.realised)
+        return replace(following, executed_lateral=lateral, executed_accel=np.clip(realised, lo, hi))
 
 
 def _cav_names(plan) -> list[str]:
@@ -153,11 +239,11 @@ class MergingParallelEnv(ParallelEnv):
 
     def __init__(self, job: JobSpec):
         self._env = ArrayEnv(job)
-        a_max = LearnerConfig().a_max_mps2  # the learners' action bound (docs/decisions/learning.md)
+        lo, hi = self._env.accel_range  # the learners' action range (docs/decisions/learning.md)
         self._observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBSERVATION_LAYOUT.dim,), np.float32)
         self._action_space = gymnasium.spaces.Tuple((
-            gymnasium.spaces.Discrete(3), gymnasium.spaces.Box(-a_max, a_max, (1,), np.float32)))
-        self.a_max = a_max
+            gymnasium.spaces.Discrete(3), gymnasium.spaces.Box(lo, hi, (1,), np.float32)))
+        self.accel_range = (lo, hi)
         self.render_mode = None
         self.agents: list[str] = []
         self._decision: Decision | None = None
@@ -191,21 +277,25 @@ class MergingParallelEnv(ParallelEnv):
         mask = self._decision.mask
         lateral = np.where(mask[np.arange(lateral.size), lateral], lateral, 0)  # masked choices keep the lane
         accel = np.array([float(np.asarray(actions[a][1]).reshape(-1)[0]) if a in actions else 0.0 for a in previous])
-        accel = np.clip(accel, -self.a_max, self.a_max)
+        accel = np.clip(accel, *self.accel_range)
         decision = self._env.step(lateral, accel)
         self._decision = decision
         names, obs, infos = self._dicts(decision)
         reward_of = dict(zip(names, decision.reward.tolist()))
         present = set(names)
         over = self._env.over
-        rewards = {a: reward_of.get(a, 0.0) for a in previous}
-        terminations = {a: a not in present for a in previous}  # the CAV reached its destination
+        crashed = {f"cav_{slot}" for slot in decision.ended.tolist()}  # left in a collision or a teleport
+        rewards = {a: decision.crash_reward if a in crashed else reward_of.get(a, 0.0) for a in previous}
+        terminations = {a: a not in present for a in previous}  # the CAV reached its destination, or crashed
         truncations = {a: over for a in previous}
         for a in names:
             rewards.setdefault(a, 0.0)
             terminations.setdefault(a, False)
             truncations.setdefault(a, over)
         infos_out = {a: infos.get(a, {"action_mask": np.array([True, False, False])}) for a in rewards}
+        for k, a in enumerate(previous):  # what ran for this step's actions (ArrayEnv.step)
+            infos_out[a] = {**infos_out[a], "executed_lateral": int(decision.executed_lateral[k]),
+                            "executed_accel": float(decision.executed_accel[k]), "crashed": a in crashed}
         obs_out = {a: obs.get(a, np.zeros(OBSERVATION_LAYOUT.dim, np.float32)) for a in rewards}
         self.agents = [] if over else names
         return obs_out, rewards, terminations, truncations, infos_out

@@ -31,6 +31,10 @@ class TrustParams:
     """w_c, weight of the comfort term in Eq 8 (Table 2) [-]."""
     w_efficiency: float = 1.0
     """w_e, weight of the efficiency term in Eq 8 (Table 2) [-]."""
+    uniform_cooperation_factor: float = 0.18
+    """Ours: λ of Eq 7 for the learned methods without trust (`marl`, `marl-gt`), whose Eq 12 weights are
+    uniform: the mean λ (Eq 13) that `trust-marl` has over its training decisions, so that Table 3's rows
+    differ only in where trust comes from (bench/cooperation_factor.py; docs/decisions/learning.md) [-]."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -43,6 +47,7 @@ class TrustParams:
             "w_safety": self.w_safety >= 0.0,
             "w_comfort": self.w_comfort >= 0.0,
             "w_efficiency": self.w_efficiency >= 0.0,
+            "uniform_cooperation_factor": 0.0 <= self.uniform_cooperation_factor <= 1.0,
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:

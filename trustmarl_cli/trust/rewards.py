@@ -19,6 +19,26 @@ def safety_reward(headway_m, d_safe_m: float) -> np.ndarray:
     return -(np.asarray(headway_m, dtype=float) < d_safe_m).astype(float)
 
 
+SAFETY_WORST = -1.0  # Eq 9's minimum: -1[d_headway < d_safe] is -1 whenever the headway is below d_safe [-]
+
+
+def crash_reward(params: TrustParams, gamma: float) -> float:
+    """The reward that ends the trajectory of a CAV in a collision or a teleport (issue 16, item 6) [-].
+
+    Eq 9 at its worst (SAFETY_WORST) for every decision the crash takes away, and Eq 11 at its worst with
+    it (standing still: -v_desired; Eq 10 has no lower bound and counts 0), summed over the horizon with
+    the learner's γ: w_s (-1) + w_e (-v_desired), over (1 - γ). That is the lowest return a continuation
+    of Eqs 7-8 could bring (Eq 7 is a convex mix of R^self values), so a crash never pays: -620 at Table 2's
+    weights, v_desired and γ. Eq 9's worst value alone (-w_s = -1) would end a trajectory whose critics
+    read -27 to -47 (the shipped policies' Q): crashing would pay (docs/decisions/learning.md,
+    'Collisions count').
+    """
+    if not 0.0 <= gamma < 1.0:
+        raise ValueError(f"crash_reward: gamma {gamma} is not in [0, 1)")
+    worst_step = params.w_safety * SAFETY_WORST - params.w_efficiency * params.v_desired_mps
+    return float(worst_step / (1.0 - gamma))
+
+
 def comfort_reward(jerk_mps3) -> np.ndarray:
     """Eq 10: -|da/dt| [m/s^3]."""
     return -np.abs(np.asarray(jerk_mps3, dtype=float))

@@ -11,8 +11,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from trustmarl_cli.learn.config import LearnerConfig, ObservationLayout
-from trustmarl_cli.learn.networks import Actor, State, sample_lateral
+from trustmarl_cli.learn.config import N_LATERAL, LearnerConfig, ObservationLayout
+from trustmarl_cli.learn.networks import Actor, neutral_u, sample_lateral, squash
 from trustmarl_cli.learn.replay import AgentSteps, ReplayBuffer, RolloutStore
 
 ROLLOUT_AGENTS = 256  # on-policy store: room for this many agents per decision step [-]
@@ -39,6 +39,8 @@ class Learner:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self.actor = Actor(layout.dim, config.hidden)
+            with torch.no_grad():  # the untrained policy's mean action is 0 m/s^2, not the range's midpoint
+                self.actor.head[-1].bias[N_LATERAL] += neutral_u(config.accel_range)
             self.build()
         self.generator = torch.Generator().manual_seed(self.seed)
         self.rng = np.random.default_rng(self.seed)
@@ -72,25 +74,30 @@ class Learner:
 
     # --- acting ------------------------------------------------------------------------------
     @torch.no_grad()
-    def act(self, obs: np.ndarray, mask: np.ndarray, hidden: State | None = None, deterministic: bool = False,
+    def act(self, obs: np.ndarray, mask: np.ndarray, valid: np.ndarray | None = None, deterministic: bool = False,
             generator: torch.Generator | None = None):
-        """One decision for n agents: (lateral_idx int64 [n], accel float32 [n] m/s^2, new_hidden, extras).
+        """One decision for n agents: (lateral_idx int64 [n], accel float32 [n] m/s^2, extras).
 
-        hidden: (h, c) [n, H] carried per agent (None: all zero, a first step); extras["raw_accel"]
-        is the pre-squash u to hand back in `AgentSteps.raw_accel`.
+        obs: each agent's k-decision window [n, k, D] (`learn.window.ObservationWindows.push`), encoded
+        from a zero state exactly as the learner's forward encodes a replay window; valid [n, k] marks
+        its real steps (None: all real). An [n, D] array is a window of one decision (an agent's first).
+        extras["raw_accel"] is the pre-squash u to hand back in `AgentSteps.raw_accel`.
         """
         obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        if obs_t.dim() == 2:
+            obs_t = obs_t.unsqueeze(1)
+        valid_t = (torch.ones(obs_t.shape[:2], dtype=torch.bool) if valid is None
+                   else torch.as_tensor(np.asarray(valid, dtype=bool)))
         mask_t = torch.as_tensor(np.asarray(mask, dtype=bool))
-        state = self.actor.encoder.zero_state(obs_t.shape[0]) if hidden is None else hidden
-        h, c = self.actor.encoder.step(obs_t, state)
+        h = self.actor.encoder(obs_t, valid_t)
         logits, mean, log_std = self.actor.heads(h, mask_t)
         gen = self.generator if generator is None else generator
         if deterministic:
             lateral, u = logits.argmax(-1), mean
         else:
             lateral, u = sample_lateral(logits, gen), self.explore(mean, log_std, gen)
-        accel = self.config.a_max_mps2 * torch.tanh(u)
-        return lateral.numpy(), accel.numpy(), (h, c), {"raw_accel": u.numpy()}
+        accel = squash(u, self.config.accel_range)
+        return lateral.numpy(), accel.numpy(), {"raw_accel": u.numpy()}
 
     # --- storing and the schedule ------------------------------------------------------------
     def store(self, steps: AgentSteps) -> None:

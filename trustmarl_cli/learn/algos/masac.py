@@ -25,7 +25,7 @@ class MASAC(Learner):
 
     def build(self) -> None:
         cfg, dim = self.config, self.layout.dim
-        self.critics = nn.ModuleList([QCritic(dim, cfg.hidden, cfg.a_max_mps2) for _ in range(2)])
+        self.critics = nn.ModuleList([QCritic(dim, cfg.hidden, cfg.accel_range) for _ in range(2)])
         self.target_critics = self.target_of(self.critics)
         self.log_alpha = nn.Parameter(torch.full((2,), math.log(cfg.init_alpha)))  # [lateral, longitudinal]
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr)
@@ -40,7 +40,7 @@ class MASAC(Learner):
         return {"actor": self.actor_opt, "critic": self.critic_opt, "alpha": self.alpha_opt}
 
     def update_on(self, b: Batch) -> dict[str, float]:
-        cfg, a_max, gen = self.config, self.config.a_max_mps2, self.generator
+        cfg, accel_range, gen = self.config, self.config.accel_range, self.generator
         alpha_lat, alpha_long = self.log_alpha.exp().detach()
 
         # 1. Soft target (Haarnoja Eq 3): y = r + γ(1 - d) V(s'), with the lateral head in expectation,
@@ -48,7 +48,7 @@ class MASAC(Learner):
         with torch.no_grad():
             logits, mean, log_std = self.actor(b.next_window, b.next_valid, b.next_mask)
             probs, log_probs = categorical(logits)
-            a_next, _, logp_next = sample_squashed(mean, log_std, a_max, gen)
+            a_next, _, logp_next = sample_squashed(mean, log_std, accel_range, gen)
             q_next = self.target_q(b, a_next)
             soft_q = probs * (q_next - alpha_lat * finite_log_probs(log_probs))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (soft_q.sum(-1) - alpha_long * logp_next)
@@ -61,7 +61,7 @@ class MASAC(Learner):
         #    The critics' encodings of s are reused, detached, with the updated heads.
         logits, mean, log_std = self.actor(b.window, b.valid, b.mask)
         probs, log_probs = categorical(logits)
-        a_new, _, logp_long = sample_squashed(mean, log_std, a_max, gen)
+        a_new, _, logp_long = sample_squashed(mean, log_std, accel_range, gen)
         q_new = torch.min(*[c.head(f.detach(), a_new) for c, f in zip(self.critics, features)])
         p_log_p = probs * finite_log_probs(log_probs)
         actor_loss = ((alpha_lat * p_log_p - probs * q_new).sum(-1) + alpha_long * logp_long).mean()

@@ -53,13 +53,13 @@ class OnPolicyLearner(Learner):
         logits, mean, log_std = self.actor(x["window"], x["valid"], x["mask"])
         probs, log_probs = categorical(logits)
         logp = log_probs.gather(1, lateral.unsqueeze(1)).squeeze(1) + squashed_log_prob(
-            mean, log_std, raw_accel, self.config.a_max_mps2)
+            mean, log_std, raw_accel, self.config.accel_range)
         return logp, categorical_entropy(probs, log_probs) + gaussian_entropy(log_std)
 
     @torch.no_grad()
     def prepare(self, store: RolloutStore) -> Rollout | None:
         """Values of every rollout row, GAE, and π_old recomputed on the same windows as training
-        (the recurrent act() and the window encoding differ slightly; this makes the first ratio 1)."""
+        (act() encodes the same k-decision windows; recomputing makes the first ratio 1 to the last bit)."""
         k = self.config.history_k
         counters = store.rollout()
         if counters.size == 0:
