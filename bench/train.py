@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from trustmarl_cli.spec.training import TrainingEpisodeSpec
+
 from trustmarl_cli.learn.algos import ALGORITHMS, build_learner
 from trustmarl_cli.learn.checkpoint import save_checkpoint
 from trustmarl_cli.learn.config import LearnerConfig
@@ -77,9 +79,10 @@ def bench_inference(steps: int) -> float:
     return (time.perf_counter() - start) / steps
 
 
-def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, int]:
+def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, int, float]:
     """Decision steps per second of SUMO training episodes (trust-marl, stage 4 cells, TrainingEpisodeSpec's
-    1 s decisions), acting with MASAC, with or without its gradient updates; returns (steps/s, steps, updates)."""
+    1 s decisions), acting with MASAC, with or without its gradient updates; returns
+    (steps/s, steps, updates, wall seconds)."""
     from trustmarl_cli.learn.config import LearnerConfig
     from trustmarl_cli.spec.training import TrainingEpisodeSpec
     from trustmarl_cli.train.curriculum import run_training_episode, episode_cell, _scenario
@@ -98,7 +101,8 @@ def bench_environment(episodes: int, with_updates: bool) -> tuple[float, int, in
         stats = run_training_episode(ArrayEnv(job), learner)
         steps += learner.env_steps - before
         updates += int(stats["updates_in_episode"])
-    return steps / (time.perf_counter() - started), steps, updates
+    wall = time.perf_counter() - started
+    return steps / wall, steps, updates, wall
 
 
 def main() -> None:
@@ -122,10 +126,12 @@ def main() -> None:
     us = bench_inference(args.inference_steps) * 1e6
     print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (k-decision window, numpy)")
     for with_updates in (False, True):
-        rate, steps, updates = bench_environment(args.env_episodes, with_updates)
+        rate, steps, updates, wall = bench_environment(args.env_episodes, with_updates)
         label = f"with updates (UTD {LearnerConfig().updates_per_step:g}, {updates} updates)" if with_updates \
             else "acting only"
-        print(f"environment, {label}: {rate:.0f} decision steps/s over {steps} steps (SUMO, 1 s decisions, 3 km, stage 4)")
+        simulated_s = steps * TrainingEpisodeSpec().decision_interval_s
+        print(f"environment, {label}: {rate:.0f} decision steps/s over {steps} steps (SUMO, 1 s decisions, 3 km, "
+              f"stage 4): {simulated_s / wall:.1f} simulated s per wall s, {updates / wall:.1f} gradient updates/s")
 
 
 if __name__ == "__main__":

@@ -160,6 +160,7 @@ def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):
     assert result.exit_code == 0, result.output
     text = (tmp_path / "report" / "report.md").read_text()
     assert "Figure 4" in text and "training.png" in text
+    assert "the common return: trust-marl's Eq 7" in text  # every line scored by one reward (issue 16)
     curves = pd.read_csv(tmp_path / "report" / "training_curves.csv")
     assert set(zip(curves.algorithm, curves.method)) == {("masac", "marl"), ("mappo", "trust-marl")}
     assert (tmp_path / "report" / "training.png").stat().st_size > 10_000
@@ -244,3 +245,12 @@ def test_the_ci_figure4_matrix_trains_five_lines_that_the_report_draws(tmp_path)
     assert set(zip(curves.method, curves.algorithm)) == {(line.method, line.algorithm) for line in
                                                          load_training_matrix(TRAIN_EXPERIMENTS / "figure4-ci.yaml")
                                                          .expanded_lines()}
+
+
+def test_figure4_falls_back_to_each_line_s_own_reward_for_curves_without_a_common_return():
+    from trustmarl_cli.report.stats import training_reward_column
+
+    frame = pd.DataFrame({"episode_reward": [-1.0, -2.0], "common_return": [-1.5, float("nan")]})
+    assert training_reward_column(frame) == "episode_reward"  # one row without it: not comparable
+    assert training_reward_column(frame.fillna(-3.0)) == "common_return"
+    assert training_reward_column(frame.drop(columns="common_return")) == "episode_reward"

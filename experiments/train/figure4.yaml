@@ -11,5 +11,5 @@ lines:
   - {method: marl, algorithm: maa2c}
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 stage: curriculum
-steps: 4000                 # decision steps per stage (5 stages)
-episode: {warmup_s: 60, duration_s: 120}
+steps: 2000                 # decision steps per stage (5 stages; 1 s decisions): 10,000 simulated seconds
+                            # per run, about 6 CPU hours for the 50 runs on this 2-core machine (issue 16)

@@ -42,6 +42,7 @@ from trustmarl_cli.report.figures import (
 from trustmarl_cli.report.load import Results, job_geometry, load_results, load_training, training_files
 from trustmarl_cli.report.stats import (
     BASELINE_METHOD,
+    COMMON_RETURN,
     CAPACITY_METRICS,
     CI_LEVEL,
     JERK_READING,
@@ -55,6 +56,7 @@ from trustmarl_cli.report.stats import (
     reduction_table,
     summarize_cells,
     training_curves,
+    training_reward_column,
     with_conflict_rate,
     zero_penetration_differs,
 )
@@ -436,17 +438,25 @@ def _training_section(train: pd.DataFrame | None, level: float, out_dir: Path) -
     title = Heading("Training reward (Figure 4)")
     if train is None:
         return [title, Para("No training curves (no `training/*.parquet` in the folders and none given).")]
-    curves = training_curves(train, level)
+    reward = training_reward_column(train)
+    common = reward == COMMON_RETURN
+    curves = training_curves(train, level, reward=reward)
     curves.to_csv(out_dir / TRAINING_CSV, index=False)
     stages = train.groupby("stage")["env_steps"].min().sort_values()
     stage_starts = {str(k): float(v) for k, v in stages.items()} if len(stages) > 1 else {}
-    plot_training(curves, out_dir / TRAINING_PNG, stage_starts=stage_starts, level=level)
+    plot_training(curves, out_dir / TRAINING_PNG, stage_starts=stage_starts, level=level,
+                  ylabel="episodic common return (trust-marl's Eq 7)" if common else "episodic reward")
+    which = ("Every line is scored by one reward, the common return: trust-marl's Eq 7 (trust-weighted Eq 12, "
+             "λ of Eq 13), as the paper's baselines share one reward structure (column `common_return`)."
+             if common else "Each line is scored by its own method's reward (these curves have no "
+             "`common_return` column: trained before 0.4.0).")
     final = curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
     rows = [[r.algorithm, r.method, str(r.n_seeds), f"{r.env_steps:.0f}", _mean_pm(r.mean, r.ci_half_width)]
             for r in final.itertuples(index=False)]
     return [
         title,
         Image("Episodic training reward against environment steps", TRAINING_PNG),
+        Para(which),
         Para(f"Mean over training seeds with its {level * 100:g} % CI, each seed's curve interpolated onto a common "
              "step grid over the steps every seed reached; dotted lines mark where each curriculum stage starts. "
              f"CSV: [{TRAINING_CSV}]({TRAINING_CSV})."),

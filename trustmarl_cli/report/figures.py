@@ -347,7 +347,7 @@ def plot_demand(flows: pd.DataFrame, out_path: Path, *, density: float) -> Path:
 
 
 def plot_training(curves: pd.DataFrame, out_path: Path, *, stage_starts: Mapping[str, float] | None = None,
-                  level: float = CI_LEVEL) -> Path:
+                  level: float = CI_LEVEL, ylabel: str = "episodic reward") -> Path:
     """Figure 4 style: episodic reward against environment steps, one line per (algorithm, method), CI shaded.
 
     `curves` holds `stats.training_curves` rows. `stage_starts` (curriculum stage -> first env step)
@@ -373,7 +373,7 @@ def plot_training(curves: pd.DataFrame, out_path: Path, *, stage_starts: Mapping
         ax.text(start, 1.0, f" {stage}", transform=ax.get_xaxis_transform(), fontsize="x-small", color="grey",
                 va="top", rotation=90)
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("episodic reward")
+    ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(frameon=False, fontsize="small", title=f"mean over training seeds, band: {level * 100:g} % CI")
     out_path = Path(out_path)

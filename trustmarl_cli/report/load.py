@@ -304,7 +304,7 @@ def load_training(files: Sequence[Path], *, warnings_out: list[str]) -> pd.DataF
 
     A file that cannot be read or lacks a column is skipped with a warning. None when no row is left.
     """
-    from trustmarl_cli.report.stats import TRAINING_COLUMNS
+    from trustmarl_cli.report.stats import COMMON_RETURN, TRAINING_COLUMNS
 
     frames = []
     for path in files:
@@ -318,8 +318,11 @@ def load_training(files: Sequence[Path], *, warnings_out: list[str]) -> pd.DataF
             warnings_out.append(f"skipped training file {path}: lacks column(s) {names_listed(missing)}")
             continue
         try:
-            frame = pq.read_table(path, columns=list(TRAINING_COLUMNS)).to_pandas()
-            frames.append(frame.astype(TRAINING_COLUMNS))
+            optional = [COMMON_RETURN] if COMMON_RETURN in names else []
+            frame = pq.read_table(path, columns=[*TRAINING_COLUMNS, *optional]).to_pandas()
+            frame = frame.astype(TRAINING_COLUMNS)
+            frame[COMMON_RETURN] = frame[COMMON_RETURN].astype(float) if optional else float("nan")
+            frames.append(frame)
         except (pa.ArrowException, OSError, ValueError, TypeError) as exc:
             warnings_out.append(f"skipped training file {path}: data unreadable ({first_line(exc)})")
     if not frames:

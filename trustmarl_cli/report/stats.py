@@ -383,9 +383,20 @@ TRAINING_COLUMNS = {"algorithm": str, "method": str, "seed": int, "stage": str, 
 TRAINING_GRID_POINTS = 60  # env-step points of the Figure 4 curves
 
 
+COMMON_RETURN = "common_return"
+"""Optional training column: every line's episodes scored by one reward, trust-marl's Eq 7 (issue 16)."""
+
+
+def training_reward_column(training: pd.DataFrame) -> str:
+    """The reward Figure 4 draws: the common return where every row has one, else each line's own reward."""
+    if COMMON_RETURN in training.columns and training[COMMON_RETURN].notna().all():
+        return COMMON_RETURN
+    return "episode_reward"
+
+
 def training_curves(training: pd.DataFrame, level: float = CI_LEVEL,
-                    points: int = TRAINING_GRID_POINTS) -> pd.DataFrame:
-    """Figure 4: episodic reward per (algorithm, method) on a common env-step grid, mean and CI over seeds.
+                    points: int = TRAINING_GRID_POINTS, reward: str = "episode_reward") -> pd.DataFrame:
+    """Figure 4: episodic `reward` per (algorithm, method) on a common env-step grid, mean and CI over seeds.
 
     Each seed's curve is sorted by env_steps and linearly interpolated onto `points` steps from the
     largest first step to the smallest last step of the seeds of that line, so every grid point has
@@ -396,9 +407,9 @@ def training_curves(training: pd.DataFrame, level: float = CI_LEVEL,
     for (algorithm, method), line in training.groupby(["algorithm", "method"], sort=True):
         curves = []
         for _, run in line.groupby("seed"):
-            run = run.dropna(subset=["env_steps", "episode_reward"]).sort_values("env_steps")
+            run = run.dropna(subset=["env_steps", reward]).sort_values("env_steps")
             if len(run):
-                curves.append((run["env_steps"].to_numpy(dtype=float), run["episode_reward"].to_numpy(dtype=float)))
+                curves.append((run["env_steps"].to_numpy(dtype=float), run[reward].to_numpy(dtype=float)))
         if not curves:
             continue
         start, stop = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
