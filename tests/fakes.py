@@ -231,3 +231,12 @@ def freezing_run(tmp_path: Path, name: str) -> tuple[Path, Path, Path, dict[str,
         OUT_ENV: str(out_dir),
     }
     return matrix, out_dir, state, env
+
+
+def wait_until_frozen(child, state: Path, out_dir: Path, timeout_s: float = 60.0) -> None:
+    """Block until a `freezing_run` has its seed 0 published and seeds 1 and 2 frozen mid-write."""
+    deadline = time.monotonic() + timeout_s
+    while len(list(state.glob("*.holding"))) < 2 or not list((out_dir / "episodes").rglob("*.parquet")):
+        assert child.poll() is None, child.communicate()
+        assert time.monotonic() < deadline, "the jobs never reached their write"
+        time.sleep(0.05)

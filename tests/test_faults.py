@@ -60,12 +60,7 @@ def test_sigint_stops_cleanly_and_a_rerun_resumes(tmp_path):
                "run", str(tmp_path / "m.yaml"), "--out", str(out_dir), "--jobs", "2"]
     child = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 60
-        # Seed 0 finishes; seeds 1 and 2 freeze half-way through writing a file.
-        while len(list(state.glob("*.holding"))) < 2 or not list((out_dir / "episodes").rglob("*.parquet")):
-            assert child.poll() is None, child.communicate()
-            assert time.monotonic() < deadline, "the jobs never reached their write"
-            time.sleep(0.05)
+        fakes.wait_until_frozen(child, state, out_dir)  # seed 0 finishes; seeds 1 and 2 freeze mid-write
         assert list(out_dir.rglob(".*.tmp")), "the frozen jobs should hold temporary files"
         child.send_signal(signal.SIGINT)
         stdout, stderr = child.communicate(timeout=180)  # generous: a loaded CI machine stops workers slowly

@@ -69,11 +69,7 @@ def test_workers_exit_soon_after_their_run_is_killed_and_the_next_run_ignores_th
     workers: list[int] = []
     started: set[int] = set()
     try:
-        deadline = time.monotonic() + 60
-        while len(list(state.glob("*.holding"))) < 2 or not list((out_dir / "episodes").rglob("*.parquet")):
-            assert child.poll() is None, child.communicate()
-            assert time.monotonic() < deadline, "the jobs never reached their write"
-            time.sleep(0.05)
+        fakes.wait_until_frozen(child, state, out_dir)
         workers = sorted(int(path.stem) for path in state.glob("*.holding"))
         # Not vacuous: two distinct worker processes of this run, alive and in the middle of a job.
         assert len(workers) == 2 and child.pid not in workers
