@@ -28,7 +28,7 @@ from trustmarl_cli.report.load import load_table
 from trustmarl_cli.run import store
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.train.curriculum import run_training_episode
-from trustmarl_cli.train.env import ArrayEnv, action_range, pre_squash
+from trustmarl_cli.train.env import ArrayEnv, pre_squash
 
 
 def _tiny_job(method="trust-marl", interval=0.1):
@@ -68,7 +68,7 @@ def test_replay_holds_the_realised_accelerations_and_the_executed_lateral_codes(
     # accel (idm.MAX_ACCEL) shows SUMO's clip; the default range ends at it.
     config = LearnerConfig(replay_capacity=50_000, batch_size=16, warmup_steps=10**9, accel_max_mps2=1.5)
     learner = build_learner("masac", OBSERVATION_LAYOUT, config, seed=0)
-    env = RecordingEnv(_tiny_job(), config.max_neighbours, action_range(config))
+    env = RecordingEnv(_tiny_job(), config.max_neighbours, config.accel_range)
     stats = run_training_episode(env, learner)
     log, buffer = env.log, learner.buffer
     rows = buffer.total
@@ -76,7 +76,7 @@ def test_replay_holds_the_realised_accelerations_and_the_executed_lateral_codes(
     stored, stored_lateral = buffer.accel[:rows].astype(float), buffer.lateral[:rows].astype(np.int64)
     proposal, sumo, cap = _column(log, "proposal"), _column(log, "sumo"), _column(log, "cap")
     game_step = np.concatenate([np.full(row["slots"].size, row["game_step"]) for row in log])
-    lo, hi = action_range(config)
+    lo, hi = config.accel_range
 
     # What the env reported is what was stored, and it is SUMO's own reading, clipped into the action range.
     np.testing.assert_allclose(stored, _column(log, "executed_accel"), atol=1e-6)

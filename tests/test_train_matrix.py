@@ -254,3 +254,17 @@ def test_figure4_falls_back_to_each_line_s_own_reward_for_curves_without_a_commo
     assert training_reward_column(frame) == "episode_reward"  # one row without it: not comparable
     assert training_reward_column(frame.fillna(-3.0)) == "common_return"
     assert training_reward_column(frame.drop(columns="common_return")) == "episode_reward"
+
+
+def test_a_killed_training_s_temporaries_go_and_nothing_else_in_its_folder(tmp_path):
+    from trustmarl_cli.files import temp_prefix
+
+    job = expand_training(load_training_matrix(TRAIN_EXPERIMENTS / "shipped-ci.yaml"), trustmarl_cli.__version__)[0]
+    kind = TrainingJobs(single_folder=True)  # trains into e.g. policies/<method>/, which holds other files
+    temps = [tmp_path / f"{temp_prefix(tmp_path / name)}{'0' * 32}.tmp" for name in ("policy.pt", "stage3.pt",
+                                                                                     "job.json")]
+    for path in [*temps, tmp_path / ".gitkeep", tmp_path / "README.md"]:
+        path.write_text("x")
+    kind.remove_partial_files(tmp_path, job)
+    assert not any(path.exists() for path in temps)
+    assert (tmp_path / ".gitkeep").exists() and (tmp_path / "README.md").exists()

@@ -117,6 +117,11 @@ def _paths(out: Path) -> dict[str, Path]:
             "curves": out / "training.parquet"}
 
 
+def written_files(out: Path) -> list[Path]:
+    """Every file a training writes into `out` (each through files.atomic_write)."""
+    return [*_paths(Path(out)).values(), *(Path(out) / f"stage{stage}.pt" for stage in STAGES)]
+
+
 def _write_json_atomic(path: Path, payload: dict) -> None:
     data = json.dumps(payload, indent=1, sort_keys=True).encode()
     atomic_write(path, lambda handle: handle.write(data))
@@ -186,17 +191,15 @@ def _load_progress(spec: TrainingRun) -> Progress:
     """progress.json, unless the training state holds a later one (a crash came between the two writes)."""
     paths = _paths(spec.out)
     progress = read_progress(paths["progress"])
-    if progress is not None and paths["state"].is_file() and progress.stage not in progress.done_stages:
+    unfinished = progress is None or progress.stage not in progress.done_stages
+    if unfinished and paths["state"].is_file():
         from trustmarl_cli.learn.checkpoint import TRAINING, load_checkpoint
 
         saved = load_checkpoint(paths["state"], kind=TRAINING).progress
-        if saved is not None and saved["stage"] == progress.stage and saved["episode"] > progress.episode:
+        later = saved is not None and (progress is None or (saved["stage"] == progress.stage
+                                                            and saved["episode"] > progress.episode))
+        if later:
             progress = Progress(**saved)
-    elif progress is None and paths["state"].is_file():
-        from trustmarl_cli.learn.checkpoint import TRAINING, load_checkpoint
-
-        saved = load_checkpoint(paths["state"], kind=TRAINING).progress
-        progress = Progress(**saved) if saved is not None else None
     if progress is None:
         return Progress(spec.method, spec.algorithm, spec.seed, spec.stages()[0])
     if (progress.method, progress.algorithm, progress.seed) != (spec.method, spec.algorithm, spec.seed):
@@ -297,7 +300,7 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
     import trustmarl_cli
     from trustmarl_cli.learn.checkpoint import save_checkpoint, save_training_state
     from trustmarl_cli.spec.models import JobSpec
-    from trustmarl_cli.train.env import ArrayEnv, action_range
+    from trustmarl_cli.train.env import ArrayEnv
 
     torch.set_num_threads(1)  # same seed, same steps, same checkpoint
     spec.out.mkdir(parents=True, exist_ok=True)
@@ -315,7 +318,7 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
             density, penetration, episode_seed = episode_cell(stage, spec.seed, progress.episode)
             job = JobSpec(method=spec.method, penetration=penetration, density=density, seed=episode_seed,
                           scenario=scenario, code_version=trustmarl_cli.__version__)
-            env = ArrayEnv(job, learner.config.max_neighbours, action_range(learner.config),
+            env = ArrayEnv(job, learner.config.max_neighbours, learner.config.accel_range,
                            gamma=learner.config.gamma)
             started = time.perf_counter()
             before = learner.env_steps
@@ -324,9 +327,10 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
             progress.total_episodes += 1
             progress.total_agent_steps += int(stats["agent_steps"])
             progress.stage_steps += learner.env_steps - before
-            row = {"samples_per_transition": _samples_per_transition(learner, progress),"job_id": spec.job.job_id, "method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed, "stage": stage,
-                   "episode": progress.episode, "density": density, "penetration": penetration,
+            row = {"job_id": spec.job.job_id, "method": spec.method, "algorithm": spec.algorithm, "seed": spec.seed,
+                   "stage": stage, "episode": progress.episode, "density": density, "penetration": penetration,
                    "env_steps": learner.env_steps, "stage_steps": progress.stage_steps, "updates": learner.updates,
+                   "samples_per_transition": _samples_per_transition(learner, progress),
                    "wall_s": time.perf_counter() - started, **stats, **_trust_stats(env), **_safety_stats(env)}
             _append_curves(paths["curves"], [row])
             if progress.episode % spec.checkpoint_every == 0 or progress.stage_steps >= spec.steps:

@@ -94,12 +94,6 @@ def outcomes(keys, following: Decision, *, common: bool = False) -> tuple[np.nda
 PRE_SQUASH_CLIP = 1e-6  # the executed action's rescaled value is kept this far inside ±1 before atanh [-]
 
 
-def action_range(config: LearnerConfig) -> tuple[float, float]:
-    """The learner's longitudinal action range [lo, hi] (`LearnerConfig.accel_range`) [m/s^2]."""
-    lo, hi = config.accel_range
-    return float(lo), float(hi)
-
-
 def pre_squash(accel: np.ndarray, accel_range: tuple[float, float]) -> np.ndarray:
     """The pre-squash u of an acceleration, inverse of the actor's a = mid + half tanh(u) over `accel_range`
     (mid and half its centre and half-width; ±a_max tanh(u) when symmetric): atanh of the rescaled value,
@@ -115,15 +109,15 @@ class ArrayEnv:
 
     def __init__(self, job: JobSpec, max_neighbours: int = 8, accel_range: tuple[float, float] | None = None,
                  *, gamma: float | None = None):
-        """`accel_range`: the learner's action range (`action_range`; default: LearnerConfig's defaults). Actions
-        are clipped into it, and so is the executed acceleration each Decision reports. `gamma`: the learner's
+        """`accel_range`: the learner's action range (`LearnerConfig.accel_range`; default: LearnerConfig's
+        defaults). Actions are clipped into it, and so is the executed acceleration each Decision reports. `gamma`: the learner's
         discount (default LearnerConfig's), which sizes the reward ending a crashed agent (`crash_reward`)."""
         if job.method not in LEARNED_METHODS:
             raise ValueError(f"method {job.method!r} is not a learned method ({', '.join(LEARNED_METHODS)})")
         self.job = job
         self.method = LEARNED_METHODS[job.method]
         self.max_neighbours = max_neighbours
-        self.accel_range = action_range(LearnerConfig()) if accel_range is None else tuple(map(float, accel_range))
+        self.accel_range = tuple(map(float, LearnerConfig().accel_range if accel_range is None else accel_range))
         self.gamma = LearnerConfig().gamma if gamma is None else float(gamma)
         self.crash_reward = float("nan")  # the episode's, set in `reset`
         self.params: EpisodeParams | None = None  # the episode's, built in `reset`

@@ -25,9 +25,9 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from trustmarl_cli.errors import CheckpointError, SpecError
-from trustmarl_cli.files import atomic_write
+from trustmarl_cli.files import atomic_write, remove_temps
 from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, TrainLine, TrainMatrixSpec
-from trustmarl_cli.train.curriculum import STAGES, Progress, TrainingRun, read_progress, train
+from trustmarl_cli.train.curriculum import STAGES, Progress, TrainingRun, read_progress, train, written_files
 
 JOB_FILE = "job.json"
 PUBLISHED = ("policy.pt", "progress.json", "training.parquet")  # what `publish_to` copies of a finished job
@@ -106,12 +106,11 @@ class TrainingJobs:
             atomic_write(target / name, lambda handle, data=data: handle.write(data))
 
     def remove_partial_files(self, out_dir: Path, job: TrainJobSpec) -> None:
-        """A killed worker leaves at most hidden temporary files (atomic_write) in the job's folder."""
+        """A killed worker leaves at most the temporary files of its atomic writes; only those go (the
+        folder may be `policies/<method>/`, whose other files are not the job's)."""
         folder = self.folder(out_dir, job)
-        if folder.is_dir():
-            for path in folder.glob(".*"):
-                if path.is_file():
-                    path.unlink(missing_ok=True)
+        for path in (folder / JOB_FILE, *written_files(folder)):
+            remove_temps(path)
 
 
 _FLAG_OF = {"method": "--method", "algorithm": "--algo", "stage": "--stage", "seeds": "--seed", "steps": "--steps",
