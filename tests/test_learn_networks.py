@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 from learn_toy import TOY_CONFIG, TOY_LAYOUT
 
@@ -46,7 +47,33 @@ def test_replay_walks_back_along_one_agent_and_pads_short_histories():
     assert b.nb_mask.tolist() == [[True, False]] and b.nb_accel[0, 0] == 2.0  # b's action at step 2
     # a's step 3 has no successor: not trainable; b's step 3 is terminal: trainable
     assert buf.trainable().tolist() == [0, 1, 2, 3]
-    assert buf.nbytes_per_transition == 4 * 2 + 3 + 1 + 12 + 1 + 16 + 16
+    assert buf.nbytes_per_transition == 4 * 2 + 3 + 1 + 12 + 1 + 16 + 16 + 8  # ... + realisable [lo, hi]
+
+
+def test_replay_hands_back_each_rows_realisable_range_and_its_successors():
+    from dataclasses import replace
+
+    from trustmarl_cli.learn.algos.base import realisable
+
+    buf = ReplayBuffer(100, obs_dim=2, max_neighbours=2)
+    buf.add(_steps(["a"], 1.0))  # no range stored: unbounded
+    buf.add(replace(_steps(["a"], 2.0), accel_lo=np.array([-3.0]), accel_hi=np.array([0.25])))
+    buf.add(replace(_steps(["a"], 3.0, done=[True]), accel_lo=np.array([-2.0]), accel_hi=np.array([0.5])))
+    b = buf.batch(np.array([0, 1]), k=2)
+    assert b.accel_lo.tolist() == [-np.inf, -3.0] and b.accel_hi.tolist() == [np.inf, 0.25]
+    assert b.next_accel_lo.tolist() == [-3.0, -2.0] and b.next_accel_hi.tolist() == [0.25, 0.5]
+    # the critics see the bounded action; a proposal beyond the bound gets no gradient from them
+    accel = torch.tensor([0.9, 0.9], requires_grad=True)
+    bounded = realisable(accel, b.accel_lo, b.accel_hi)
+    assert bounded.tolist() == pytest.approx([0.9, 0.25])
+    bounded.sum().backward()
+    assert accel.grad.tolist() == [1.0, 0.0]
+    # a training state written before the range was stored loads as unbounded
+    state = buf.state_dict()
+    del state["accel_lo"], state["accel_hi"]
+    fresh = ReplayBuffer(100, obs_dim=2, max_neighbours=2)
+    fresh.load_state_dict(state)
+    assert np.isinf(fresh.accel_lo[:3]).all() and np.isinf(fresh.accel_hi[:3]).all()
 
 
 def test_replay_keys_do_not_link_across_episodes():

@@ -130,15 +130,19 @@ def test_a_game_cap_holds_at_every_policy_step_until_the_next_game_step():
     spy = SpyingSession(env.episode.session, lambda: stepper)
     every = stepper.clock.human_every
     assert stepper.controller_every == 1 and every == 10  # ten policy steps per game step
-    full = 1.0  # the policy always asks for the same acceleration: any lower command is a game's cap
+    full = 1.0  # the policy asks for full throttle, bounded to what the CAV can realise: any lower command is a cap
     realised: dict[int, dict[int, float]] = {}  # step -> slot -> realised acceleration of that decision
     speeds: dict[int, dict[int, float]] = {}  # step -> slot -> speed at the decision
+    asked: dict[int, dict[int, float]] = {}  # step -> slot -> the (realisable) acceleration the policy asked for
     while decision.slots.size:
         step, slots, speed = stepper.step_count, decision.slots, env._state.road.speed[env._cav_index]
         ask_left = decision.mask[:, 1].astype(np.int64)  # every change allowed is proposed: games to play
-        decision = env.step(ask_left, np.full(slots.size, full))
+        ask = np.minimum(full, decision.accel_hi)
+        assert np.all(decision.accel_lo <= np.minimum(decision.accel_hi, 0.0))
+        decision = env.step(ask_left, ask)
         realised[step] = dict(zip(slots.tolist(), decision.executed_accel.tolist()))
         speeds[step] = dict(zip(slots.tolist(), speed.tolist()))
+        asked[step] = dict(zip(slots.tolist(), ask.tolist()))
     env.close()
     slot_of = env.episode.fleet.slot_of
     sent: dict[int, dict[int, float]] = {}
@@ -146,11 +150,12 @@ def test_a_game_cap_holds_at_every_policy_step_until_the_next_game_step():
         sent.setdefault(step, {}).update({slot_of[v]: a for v, a in zip(ids, accel.tolist())})
     held = 0
     for step in sorted(s for s in sent if s % every == 0):
-        caps = {slot: a for slot, a in sent[step].items() if a < full - 1e-9 and slot in realised.get(step, {})}
+        caps = {slot: a for slot, a in sent[step].items()
+                if slot in asked.get(step, {}) and a < asked[step][slot] - 1e-9}
         for later in range(step + 1, step + every):  # the policy steps up to the next game step
             for slot, cap in caps.items():
                 if slot in sent.get(later, {}):
-                    assert sent[later][slot] == pytest.approx(cap), (step, later, slot)
+                    assert sent[later][slot] == pytest.approx(min(cap, asked[later][slot])), (step, later, slot)
                     if speeds[later][slot] + 0.1 * cap > 0.0:  # SUMO stops a vehicle at v = 0, not below
                         assert realised[later][slot] <= cap + 1e-6  # SUMO ran no more than the cap
                     held += 1

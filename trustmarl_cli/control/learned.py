@@ -42,7 +42,7 @@ from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.spec.models import PolicyRef
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, lane_change_allowed
+from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, car_following, lane_change_allowed
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import AgentRewards
 from trustmarl_cli.trust.update import UniformTrust
@@ -90,6 +90,47 @@ def method_rewards(method: LearnedMethod, rewards: AgentRewards, rows: np.ndarra
         return rewards.total[rows]
     lam = params.uniform_cooperation_factor
     return (1.0 - lam) * rewards.self_reward[rows] + lam * rewards.cooperative_uniform[rows]
+
+
+def speed_caps(road, desired_speed: np.ndarray, geometry) -> np.ndarray:
+    """The speed SUMO lets each vehicle reach [m/s]: min(v_d, the limit of the edge it is on) (speedFactor 1,
+    sim/scenario.py); the ramp edge (corridor lane 0 before the acceleration lane) has `ramp_speed_mps`, every
+    other edge `mainline_speed_mps` (networks/onramp.edg.xml)."""
+    on_ramp_edge = (road.lane == ACCEL_LANE) & (road.x < road.merge_start_x)
+    limit = np.where(on_ramp_edge, geometry.ramp_speed_mps, geometry.mainline_speed_mps)
+    return np.minimum(np.asarray(desired_speed, dtype=float), limit)
+
+
+def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_following_accel: np.ndarray,
+                            interval_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """[lo, hi] of the accelerations a CAV can realise over one decision interval Δ [m/s^2]
+    (docs/decisions/learning.md, 'Realisable proposals').
+
+    - Not below standstill: lo = min(−v/Δ, 0).
+    - Not above its own IDM acceleration (Eqs 1-2, `car_following_accel`): under speedMode 27 SUMO keeps a
+      commanded vehicle at or below its car-following model's safe speed, and SUMO's IDM safe speed carries
+      the free-road term a(1 − (v/v_d)^δ), so no command above IDM's acceleration runs.
+    - Not past its speed cap: hi <= max((v_cap − v)/Δ, 0) (a CAV above its cap is not made to brake by it).
+
+    hi >= lo always: where IDM brakes harder than a stop within Δ needs, the bound is the stop.
+    """
+    speed = np.asarray(speed, dtype=float)
+    lo = np.minimum(-speed / interval_s, 0.0)
+    to_cap = np.maximum((np.asarray(speed_cap, dtype=float) - speed) / interval_s, 0.0)
+    hi = np.maximum(np.minimum(to_cap, np.asarray(car_following_accel, dtype=float)), lo)
+    return lo, hi
+
+
+def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
+    """`realisable_accel_bounds` of the CAVs `cav_index` over the episode's policy decision interval."""
+    road = state.road
+    if state.human is not None:
+        cf_accel = state.human.car_following_accel[cav_index]
+    else:  # between human-model steps (a policy interval below 1 s): the same IDM, for the CAVs
+        cf_accel = car_following(road, state.params, road.index.neighbors(road.lane))[cav_index]
+    caps = speed_caps(road, state.params.desired_speed, params.scenario.geometry)
+    return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], cf_accel,
+                                   params.scenario.policy_decision_interval_s)
 
 
 def agent_observations(state: TrafficState, cav_index: np.ndarray, method: LearnedMethod, game_hint: np.ndarray,
@@ -142,13 +183,16 @@ class LateralGate:
                 accel: np.ndarray) -> Actions:
         """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2].
 
-        At a game step the game's planned accelerations of its egos and CAV followers (NaN: no plan) become
+        The policy's acceleration is first bounded into what the CAV can realise before the next decision
+        (`state_accel_bounds`: not above its IDM acceleration or its speed cap, not below standstill). At a game step the game's planned accelerations of its egos and CAV followers (NaN: no plan) become
         the cap of those CAVs, by fleet slot; every policy acceleration is min(policy, cap) from then until
         the next game step replaces the cap, so a plan holds for its whole step at any policy interval.
         `Actions.proposed_accel` hands the policy's own value to the stepper (shield_share).
         """
         n = state.road.x.size
-        accel = np.asarray(accel, dtype=float)
+        # The policy's acceleration, bounded to what SUMO lets the CAV realise over the interval: the proposal
+        # that is sent, compared with what ran (shield_share) and, in training, the bound the actor sees.
+        accel = np.clip(np.asarray(accel, dtype=float), *state_accel_bounds(state, cav_index, self.params))
         lateral = np.zeros(n, dtype=np.int8)
         slots = state.slot[cav_index]
         if state.human is None:  # lane changes only at the human-model (game) steps; the last plan still caps
@@ -228,4 +272,5 @@ class LearnedController:
         return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
 
 
-__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards"]
+__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards",
+           "realisable_accel_bounds", "speed_caps", "state_accel_bounds"]

@@ -43,6 +43,10 @@ class AgentSteps:
     reward: np.ndarray  # [n] reward of the step (Eq 7)
     done: np.ndarray  # [n] bool, the step ended the agent's task (terminal)
     neighbours: np.ndarray  # [n, M] positions of the critic neighbours in this step, -1 padding
+    # [n] the realisable acceleration range at this step [m/s^2] (control.learned.state_accel_bounds); None:
+    # unbounded (the learner's own range binds)
+    accel_lo: np.ndarray | None = None
+    accel_hi: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,8 @@ class Batch:
     nb_lateral: torch.Tensor  # [B, M] int64
     nb_accel: torch.Tensor  # [B, M]
     nb_mask: torch.Tensor  # [B, M] bool
+    accel_lo: torch.Tensor  # [B] realisable range at s [m/s^2]; -inf/+inf where none was stored
+    accel_hi: torch.Tensor  # [B]
     next_window: torch.Tensor
     next_valid: torch.Tensor
     next_mask: torch.Tensor
@@ -68,10 +74,14 @@ class Batch:
     next_nb_lateral: torch.Tensor
     next_nb_accel: torch.Tensor
     next_nb_mask: torch.Tensor
+    next_accel_lo: torch.Tensor  # [B] realisable range at s'
+    next_accel_hi: torch.Tensor
     counters: np.ndarray  # [B] the rows' write counters
 
 
-_ARRAYS = ("obs", "mask", "lateral", "accel", "raw_accel", "reward", "done", "prev", "next", "nb")
+_ARRAYS = ("obs", "mask", "lateral", "accel", "raw_accel", "reward", "done", "prev", "next", "nb", "accel_lo", "accel_hi")
+# Arrays added after training states were first written, with the value an old state's rows get on load.
+_ADDED_ARRAYS = {"accel_lo": -np.inf, "accel_hi": np.inf}
 
 
 class TransitionStore:
@@ -91,6 +101,8 @@ class TransitionStore:
         self.prev = np.full(capacity, -1, dtype=np.int64)
         self.next = np.full(capacity, -1, dtype=np.int64)
         self.nb = np.full((capacity, max_neighbours), -1, dtype=np.int64)
+        self.accel_lo = np.full(capacity, -np.inf, dtype=np.float32)
+        self.accel_hi = np.full(capacity, np.inf, dtype=np.float32)
         self.total = 0  # rows ever written; row r lives at r % capacity while r >= total - capacity
         self._last: dict[Hashable, int] = {}  # counter of each live agent's latest row
 
@@ -124,6 +136,8 @@ class TransitionStore:
         self.raw_accel[rows] = steps.raw_accel
         self.reward[rows] = steps.reward
         self.done[rows] = steps.done
+        self.accel_lo[rows] = -np.inf if steps.accel_lo is None else steps.accel_lo
+        self.accel_hi[rows] = np.inf if steps.accel_hi is None else steps.accel_hi
         self.prev[rows] = np.where(linked, prev, -1)
         self.next[rows] = -1
         nb = np.asarray(steps.neighbours, dtype=np.int64).reshape(n, -1)[:, : self.max_neighbours]
@@ -171,6 +185,8 @@ class TransitionStore:
             "nb_lateral": torch.from_numpy(np.where(nb_ok, self.lateral[nb_rows], 0).astype(np.int64)),
             "nb_accel": torch.from_numpy(np.where(nb_ok, self.accel[nb_rows], 0.0).astype(np.float32)),
             "nb_mask": torch.from_numpy(nb_ok),
+            "accel_lo": torch.from_numpy(self.accel_lo[rows]),
+            "accel_hi": torch.from_numpy(self.accel_hi[rows]),
         }
 
     def batch(self, counters: np.ndarray, k: int) -> Batch:
@@ -201,7 +217,10 @@ class TransitionStore:
     def load_state_dict(self, state: dict) -> None:
         n = state["obs"].shape[0]
         for name in _ARRAYS:
-            getattr(self, name)[:n] = state[name].numpy()
+            if name in state:
+                getattr(self, name)[:n] = state[name].numpy()
+            else:  # a state written before the array was added
+                getattr(self, name)[:n] = _ADDED_ARRAYS[name]
         self.total = int(state["total"])
         self._last = dict(zip(state["last_keys"], (int(c) for c in state["last_counters"])))
 

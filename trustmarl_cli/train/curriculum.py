@@ -227,15 +227,17 @@ def run_training_episode(env, learner) -> dict[str, float]:
 def _training_episode(env, learner) -> dict[str, float]:
     from trustmarl_cli.learn.replay import AgentSteps
     from trustmarl_cli.learn.window import ObservationWindows
+    from trustmarl_cli.metrics.shield import shielded
     from trustmarl_cli.train.env import outcomes, pre_squash
 
     windows = ObservationWindows(learner.config.history_k, learner.layout.dim)
     decision = env.reset()
-    total, common, count, updates, sums = 0.0, 0.0, 0, 0, {}
+    total, common, count, updates, sums, bounded = 0.0, 0.0, 0, 0, {}, 0
     while decision.slots.size:
         keys = decision.slots.tolist()
         window, valid = windows.push(decision.slots, decision.obs)  # agents absent now are forgotten
         lateral, accel, extras = learner.act(window, decision.mask, valid)
+        bounded += int(np.sum(shielded(np.clip(accel, decision.accel_lo, decision.accel_hi), accel)))
         following = env.step(lateral, accel)
         # The reward of an action is Eq 7 at the next decision; an agent gone by then reached its end, or
         # crashed and gets the crash reward (train/env.py `outcomes`; docs/decisions/learning.md).
@@ -245,7 +247,8 @@ def _training_episode(env, learner) -> dict[str, float]:
         ran = following.executed_accel.astype(np.float32)
         learner.store(AgentSteps(keys=keys, obs=decision.obs, mask=decision.mask, lateral=following.executed_lateral,
                                  accel=ran, raw_accel=pre_squash(ran, env.accel_range), reward=reward, done=done,
-                                 neighbours=decision.neighbours))
+                                 neighbours=decision.neighbours, accel_lo=decision.accel_lo,
+                                 accel_hi=decision.accel_hi))
         windows.forget(decision.slots[done])  # a terminal row ends the agent's replay chain: its window too
         total += float(reward.sum())
         common += float(outcomes(keys, following, common=True)[0].sum())
@@ -260,7 +263,9 @@ def _training_episode(env, learner) -> dict[str, float]:
     # common_return: every line's curve scored by one reward, trust-marl's Eq 7 (train/env.py Decision.common_reward)
     stats.update({"episode_reward": total / max(count, 1), "common_return": common / max(count, 1),
                   "agent_steps": float(count), "updates_in_episode": updates,
-                  "shield_share": env.episode.stepper.shield.share})
+                  "shield_share": env.episode.stepper.shield.share,
+                  # proposals the realisable bound changed (control.learned.state_accel_bounds), same tolerance
+                  "bound_share": bounded / max(count, 1)})
     return stats
 
 

@@ -18,6 +18,9 @@ tables as `trustmarl run`, never a second episode loop.
 - A CAV in a collision or starting a teleport leaves the simulation (training only): its trajectory
   ends, and the next Decision reports it in `ended` with `crash_reward` (`outcomes`; trust/rewards.py
   `crash_reward`).
+- Realisable range: each Decision carries every agent's [lo, hi], what it can realise before the next
+  decision (not beyond its speed cap, not below standstill); the gate bounds the proposal into it, and
+  the trainer stores it so that the actor is trained on the bounded action (learn/algos).
 - What ran: each Decision after the first carries, for the previous decision's agents (in
   its order), the lateral action index the gate sent and the realised acceleration
   (v(t+Δ) − v(t))/Δ read back from SUMO, clipped into the action range: the game's cap,
@@ -42,7 +45,8 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate, agent_observations, method_rewards
+from trustmarl_cli.control.learned import (LEARNED_METHODS, LateralGate, agent_observations, method_rewards,
+                                           state_accel_bounds)
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_action_indices, to_lateral_codes
@@ -72,6 +76,10 @@ class Decision:
     # [n] the common reward every method's curve is also scored by: Eq 7 with trust (λ of Eq 13, Eq 12
     # trust-weighted), `trust-marl`'s reward, as "all baselines use the same reward structure" (Section 5.3)
     common_reward: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # [n] each agent's realisable acceleration range over the coming interval [m/s^2]
+    # (`control.learned.state_accel_bounds`): the gate bounds the proposal into it, the actor is trained on it
+    accel_lo: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    accel_hi: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def outcomes(keys, following: Decision, *, common: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -190,8 +198,9 @@ class ArrayEnv:
             neighbours = np.full((cav_index.size, self.max_neighbours), -1, dtype=np.int64)
         reward = method_rewards(self.method, state.rewards, cav_index, self.params.trust)
         self._mask = mask
+        lo, hi = np.clip(state_accel_bounds(state, cav_index, self.params), *self.accel_range)  # as replay stores
         return Decision(state.slot[cav_index], obs, mask, neighbours, reward, hint,
-                        common_reward=state.rewards.total[cav_index])
+                        common_reward=state.rewards.total[cav_index], accel_lo=lo, accel_hi=hi)
 
     def step(self, lateral_idx: np.ndarray, accel: np.ndarray) -> Decision:
         """Apply the agents' actions (in the last Decision's order) and advance to the next decision.

@@ -18,6 +18,13 @@ from trustmarl_cli.learn.replay import AgentSteps, ReplayBuffer, RolloutStore
 ROLLOUT_AGENTS = 256  # on-policy store: room for this many agents per decision step [-]
 
 
+def realisable(accel: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
+    """An acceleration as `control.learned.LateralGate` sends it: bounded into the CAV's realisable range
+    [lo, hi] (stored in replay; ±inf where none was). Gradient 1 inside, 0 beyond: a proposal beyond what the
+    CAV can realise earns nothing over the bound itself (docs/decisions/learning.md, 'Realisable proposals')."""
+    return torch.clamp(accel, min=lo, max=hi)
+
+
 class Learner:
     """Parameters shared across agents; one `act` call serves every agent of a decision step.
 

@@ -1,6 +1,10 @@
 """MASAC: soft actor-critic (Haarnoja et al. 2018, with automatic temperature) for the hybrid
 action, parameters shared across CAVs, centralized twin critics.
 
+The critics value the acceleration as the gate sends it, bounded into the CAV's realisable range
+(`base.realisable`; replay stores that range), so the actor is never credited for a proposal that would
+not run.
+
 The lateral head is categorical and handled in expectation (discrete SAC, Christodoulou 2019);
 the longitudinal head is a squashed Gaussian, reparameterized. The policy factorizes,
 π(lat, long | h) = π_lat · π_long, and each head has its own temperature α and target entropy
@@ -14,7 +18,7 @@ import math
 import torch
 from torch import nn
 
-from trustmarl_cli.learn.algos.base import Learner
+from trustmarl_cli.learn.algos.base import Learner, realisable
 from trustmarl_cli.learn.networks import QCritic, categorical, finite_log_probs, sample_squashed
 from trustmarl_cli.learn.replay import Batch
 
@@ -49,7 +53,7 @@ class MASAC(Learner):
             logits, mean, log_std = self.actor(b.next_window, b.next_valid, b.next_mask)
             probs, log_probs = categorical(logits)
             a_next, _, logp_next = sample_squashed(mean, log_std, accel_range, gen)
-            q_next = self.target_q(b, a_next)
+            q_next = self.target_q(b, realisable(a_next, b.next_accel_lo, b.next_accel_hi))
             soft_q = probs * (q_next - alpha_lat * finite_log_probs(log_probs))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (soft_q.sum(-1) - alpha_long * logp_next)
 
@@ -62,7 +66,8 @@ class MASAC(Learner):
         logits, mean, log_std = self.actor(b.window, b.valid, b.mask)
         probs, log_probs = categorical(logits)
         a_new, _, logp_long = sample_squashed(mean, log_std, accel_range, gen)
-        q_new = torch.min(*[c.head(f.detach(), a_new) for c, f in zip(self.critics, features)])
+        a_run = realisable(a_new, b.accel_lo, b.accel_hi)  # what the gate would send: Q only ever saw such actions
+        q_new = torch.min(*[c.head(f.detach(), a_run) for c, f in zip(self.critics, features)])
         p_log_p = probs * finite_log_probs(log_probs)
         actor_loss = ((alpha_lat * p_log_p - probs * q_new).sum(-1) + alpha_long * logp_long).mean()
         self.optimizer_step(self.actor_opt, actor_loss, self.actor.parameters())
