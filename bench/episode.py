@@ -6,6 +6,10 @@ its own LC2013 lane changing and no Python in the loop.
 
     .venv/bin/python bench/episode.py                      # paper episode: 900 veh/h, 1 h + 5 h
     .venv/bin/python bench/episode.py --method rule-based --penetration 70
+    .venv/bin/python bench/episode.py --repeat 5 --duration 3600
+
+Each benchmark alternates bare `sumo` and trustmarl `--repeat` times (default 3) and prints the ratio
+of the minima, with the spread of every pair beside it: on a shared machine one run can be a third off.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import argparse
 import subprocess
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from trustmarl_cli import __version__
@@ -49,6 +54,8 @@ def episode_parser(description: str, *, method: str, penetration: float) -> argp
     parser.add_argument("--duration", type=float, default=18000.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decision-interval", type=float, default=None, help="override decision_interval_s [s]")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="alternate bare sumo and trustmarl this many times; the ratio is of the minima")
     return parser
 
 
@@ -59,30 +66,59 @@ def job_from(args: argparse.Namespace) -> JobSpec:
                    scenario=scenario, code_version=__version__)
 
 
-def compare_with_bare_sumo(job: JobSpec) -> tuple[float, float, dict]:
-    """(bare sumo seconds, trustmarl seconds, trustmarl's tables), measured back to back."""
+@dataclass(frozen=True)
+class Comparison:
+    """Wall times of bare `sumo` and of trustmarl on one job, alternated run by run (issue 17, item 4)."""
+
+    bare_s: list[float]
+    ours_s: list[float]
+    tables: dict  # trustmarl's tables of its last run
+
+    @property
+    def ratio(self) -> float:
+        """Ratio of the minima: on a shared machine the fastest run of each is the least disturbed."""
+        return min(self.ours_s) / min(self.bare_s)
+
+    @property
+    def ratio_spread(self) -> tuple[float, float]:
+        """The lowest and highest ratio of any ours-against-bare pair of runs."""
+        ratios = [o / b for b in self.bare_s for o in self.ours_s]
+        return min(ratios), max(ratios)
+
+
+def compare_with_bare_sumo(job: JobSpec, repeat: int = 1) -> Comparison:
+    """Bare sumo and trustmarl on the same job, alternated `repeat` times (bare first each time)."""
     build_network(job.scenario.geometry)  # neither timing includes the one-off netconvert build
-    bare = bare_sumo_seconds(job)
-    started = time.perf_counter()
-    tables = run_episode(job)
-    return bare, time.perf_counter() - started, tables
+    bare, ours, tables = [], [], {}
+    for _ in range(max(repeat, 1)):
+        bare.append(bare_sumo_seconds(job))
+        started = time.perf_counter()
+        tables = run_episode(job)
+        ours.append(time.perf_counter() - started)
+    return Comparison(bare, ours, tables)
 
 
-def print_comparison(job: JobSpec, bare: float, ours: float, tables: dict, target: float) -> None:
-    episode = tables["episodes"].to_pylist()[0]
+def print_comparison(job: JobSpec, comparison: Comparison, target: float) -> None:
+    episode = comparison.tables["episodes"].to_pylist()[0]
+    low, high = comparison.ratio_spread
     print(f"scenario: {job.density:g} veh/h, {job.penetration:g} % CAV, method {job.method}, "
           f"{episode['simulated_s']:g} s simulated, {episode['n_vehicles']} vehicles collected")
-    print(f"bare sumo      : {bare:8.2f} s")
-    print(f"trustmarl      : {ours:8.2f} s")
-    print(f"ratio          : {ours / bare:8.2f}x (target <= {target:g}x)")
+    print(f"bare sumo      : {min(comparison.bare_s):8.2f} s  (runs: {_seconds(comparison.bare_s)})")
+    print(f"trustmarl      : {min(comparison.ours_s):8.2f} s  (runs: {_seconds(comparison.ours_s)})")
+    print(f"ratio          : {comparison.ratio:8.2f}x of the minima (target <= {target:g}x); "
+          f"every pair {low:.2f}-{high:.2f}x over {len(comparison.ours_s)} alternated runs")
+
+
+def _seconds(values: list[float]) -> str:
+    return ", ".join(f"{v:.2f}" for v in values)
 
 
 def main() -> None:
     args = episode_parser(__doc__.splitlines()[0], method="human", penetration=0.0).parse_args()
     job = job_from(args)
-    # Issue targets: 2x for the human model, 3x for a learned method deciding at 10 Hz.
+    # Issue targets: 2x for the human model, 3x for a learned method (issue 16).
     target = 3.0 if args.method in LEARNED_TARGET_METHODS else 2.0
-    print_comparison(job, *compare_with_bare_sumo(job), target=target)
+    print_comparison(job, compare_with_bare_sumo(job, args.repeat), target=target)
 
 
 if __name__ == "__main__":

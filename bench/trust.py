@@ -22,12 +22,12 @@ TARGET_RATIO = 2.5
 def main() -> None:
     args = episode_parser(__doc__.splitlines()[0], method="trust-sensitive-hv", penetration=70.0).parse_args()
     job = job_from(args)
-    bare, ours, tables = compare_with_bare_sumo(job)
-    trust = tables["trust"].to_pandas()
-    episode = tables["episodes"].to_pylist()[0]
+    comparison = compare_with_bare_sumo(job, args.repeat)
+    trust = comparison.tables["trust"].to_pandas()
+    episode = comparison.tables["episodes"].to_pylist()[0]
     print(f"games played: {int(trust.n_games.sum())}, cooperative: {int(trust.n_cooperative_games.sum())}, "
           f"δ observations: {int(trust.n_observations.sum())}, mean λ: {episode['mean_lambda']:.3f}")
-    print_comparison(job, bare, ours, tables, target=TARGET_RATIO)
+    print_comparison(job, comparison, target=TARGET_RATIO)
 
 
 if __name__ == "__main__":

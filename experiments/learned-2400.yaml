@@ -1,0 +1,12 @@
+# Issue 16's near-capacity check: trust-marl against human at 2,400 veh/h and 70 % CAV, paper geometry,
+# 400 s warm-up + 15 min collection, shipped policy, 3 seeds (collisions and teleports per episode).
+#   trustmarl run experiments/learned-2400.yaml --jobs 2
+name: learned-2400
+methods: [human, trust-marl]
+penetrations: [70]
+densities: [2400]
+seeds: [0, 1, 2]
+scenario:
+  warmup_s: 400
+  duration_s: 900
+  max_drain_s: 600
