@@ -62,12 +62,12 @@ def test_replay_hands_back_each_rows_realisable_range_and_its_successors():
     b = buf.batch(np.array([0, 1]), k=2)
     assert b.accel_lo.tolist() == [-np.inf, -3.0] and b.accel_hi.tolist() == [np.inf, 0.25]
     assert b.next_accel_lo.tolist() == [-3.0, -2.0] and b.next_accel_hi.tolist() == [0.25, 0.5]
-    # the critics see the bounded action; a proposal beyond the bound gets no gradient from them
+    # the critics see the bounded action; the gradient passes straight through, beyond the bound too
     accel = torch.tensor([0.9, 0.9], requires_grad=True)
     bounded = realisable(accel, b.accel_lo, b.accel_hi)
     assert bounded.tolist() == pytest.approx([0.9, 0.25])
-    bounded.sum().backward()
-    assert accel.grad.tolist() == [1.0, 0.0]
+    (bounded * torch.tensor([2.0, -3.0])).sum().backward()  # a critic whose slope at the bound is -3
+    assert accel.grad.tolist() == [2.0, -3.0]
     # a training state written before the range was stored loads as unbounded
     state = buf.state_dict()
     del state["accel_lo"], state["accel_hi"]

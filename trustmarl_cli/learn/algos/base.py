@@ -20,9 +20,13 @@ ROLLOUT_AGENTS = 256  # on-policy store: room for this many agents per decision 
 
 def realisable(accel: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
     """An acceleration as `control.learned.LateralGate` sends it: bounded into the CAV's realisable range
-    [lo, hi] (stored in replay; ±inf where none was). Gradient 1 inside, 0 beyond: a proposal beyond what the
-    CAV can realise earns nothing over the bound itself (docs/decisions/learning.md, 'Realisable proposals')."""
-    return torch.clamp(accel, min=lo, max=hi)
+    [lo, hi] (stored in replay; ±inf where none was), with a straight-through gradient.
+
+    Forward, the critics see only the bounded value, the kind of action they were fitted on. Backward, the
+    gradient passes as if unbounded, so a proposal beyond the bound still gets the critic's slope at the bound:
+    with a plain clamp (gradient 0 beyond) a mean that drifted past the bound would never learn to come back
+    (docs/decisions/learning.md, 'Realisable proposals')."""
+    return accel + (torch.clamp(accel, min=lo, max=hi) - accel).detach()
 
 
 class Learner:
