@@ -84,17 +84,17 @@ def recorded_states(density_vph: float, seed: int) -> list[tuple[RoadState, Driv
     tiny = GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300)
     job = JobSpec(method="human", penetration=0.0, density=density_vph, seed=seed, code_version="bench",
                   scenario=ScenarioSpec(geometry=tiny, warmup_s=60, duration_s=600, max_drain_s=200))
-    states, original = [], stepper.human_decisions
+    states, original = [], stepper.human_decisions_fused
 
     def recording(road, params):
         states.append((road, params))
         return original(road, params)
 
-    stepper.human_decisions = recording
+    stepper.human_decisions_fused = recording
     try:
         run_episode(job)
     finally:
-        stepper.human_decisions = original
+        stepper.human_decisions_fused = original
     return states
 
 

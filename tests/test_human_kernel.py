@@ -1,9 +1,15 @@
-"""The fused human-model kernel equals the per-equation reference, bit for bit, on random road states."""
+"""The fused human-model kernel equals the per-equation reference, bit for bit: on random road states, and in
+every table of two short SUMO episodes."""
 
 import numpy as np
+import pandas as pd
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from test_episode import _job
 
+from trustmarl_cli.episode import stepper
+from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
     KEEP,
@@ -107,3 +113,18 @@ def test_fused_kernel_on_an_empty_road():
     empty = np.zeros(0)
     params = DriverParams(empty, empty, empty, empty, empty, np.zeros(0, dtype=bool))
     _assert_identical(human_decisions_fused(road, params), human_decisions(road, params))
+
+
+@pytest.mark.parametrize("method, penetration", [("human", 0.0), ("game-theory", 50.0)])
+def test_episode_tables_are_the_same_with_the_reference_model(monkeypatch, method, penetration):
+    """The stepper runs the fused kernel; with the reference in its place every table is the same."""
+    job = _job(method=method, penetration=penetration, density=1200)
+    fused = run_episode(job)
+    monkeypatch.setattr(stepper, "human_decisions_fused", human_decisions)
+    reference = run_episode(job)
+    assert fused.keys() == reference.keys()
+    for name in fused:
+        got, want = (tables[name].to_pandas() for tables in (fused, reference))
+        if name == "episodes":
+            got, want = got.drop(columns="wall_time_s"), want.drop(columns="wall_time_s")
+        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=name)

@@ -44,7 +44,8 @@ from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
 from trustmarl_cli.sim.session import INVALID_READING, SumoSession
 from trustmarl_cli.spec import ScenarioSpec
-from trustmarl_cli.traffic.human_driver import RoadState, human_decisions
+from trustmarl_cli.traffic.human_driver import RoadState
+from trustmarl_cli.traffic.human_kernel import human_decisions_fused
 from trustmarl_cli.trust.rewards import AgentRewards, agent_rewards
 from trustmarl_cli.trust.update import pairs_in_scan_range
 
@@ -398,7 +399,7 @@ class EpisodeStepper:
             self.recorder.record_zone(slots, x, *merge_zone_bounds(geometry))
             if self.timespace is not None:
                 self.timespace.record(self.time_s, x, speed, corridor)
-            human = human_decisions(road, params)
+            human = human_decisions_fused(road, params)  # = human_driver.human_decisions, fused for speed
             self.recorder.record_ttc(slots, merge_zone_ttc(road, human.own, geometry.merge_exit_length_m))
             self.recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)
             observation = self.observer.observe(self.time_s, road, human, accel_now, is_cav, slots)
