@@ -26,7 +26,14 @@ import numpy as np
 
 from trustmarl_cli.spec import DriverPopulationSpec, GeometrySpec
 from trustmarl_cli.traffic.drivers import CAV_STYLE, STYLES, sample_traits
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT_LANE, RIGHT_LANE, DriverParams, RoadState, human_decisions
+from trustmarl_cli.traffic.human_driver import (
+    ACCEL_LANE,
+    LEFT_LANE,
+    RIGHT_LANE,
+    DriverParams,
+    RoadState,
+    human_decisions,
+)
 from trustmarl_cli.traffic.human_kernel import human_decisions_fused
 
 VEHICLE_LENGTH_M = 5.0  # [m], as sim/scenario.py
