@@ -46,8 +46,8 @@ from trustmarl_cli.sim.session import INVALID_READING, SumoSession
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import RoadState
 from trustmarl_cli.traffic.human_kernel import human_decisions_fused
-from trustmarl_cli.trust.rewards import AgentRewards, agent_rewards
-from trustmarl_cli.trust.update import pairs_in_scan_range
+from trustmarl_cli.trust.rewards import AgentRewards
+from trustmarl_cli.trust.rewards_kernel import step_rewards_fused
 
 PET_LOOKAROUND_M = 200.0  # neighbours farther than this do not enter the merge PET [m]
 
@@ -433,12 +433,8 @@ class EpisodeStepper:
         steps = jerk_count - self._prev_jerk_count[slots]
         jerk = np.divide(jerk_sum - self._prev_jerk_sum[slots], steps, out=np.zeros(slots.size), where=steps > 0)
         self._prev_jerk_sum[slots], self._prev_jerk_count[slots] = jerk_sum, jerk_count
-        pair_i, pair_j = pairs_in_scan_range(road.x, is_cav, p.scan_range_m)
-        pair_trust = view.between(pair_i, pair_j)
-        partner_trust = np.full(slots.size, np.nan)
-        has = np.flatnonzero(partner >= 0)
-        partner_trust[has] = view.between(has, partner[has])
-        rewards = agent_rewards(leader_gap, jerk, road.speed, pair_i, pair_j, pair_trust, partner_trust, p)
+        # = rewards.step_rewards (N_i of Eq 12, the pairs' and partners' T_ij, agent_rewards), fused for speed
+        rewards = step_rewards_fused(road.x, is_cav, partner, leader_gap, jerk, road.speed, view, p)
         if counted:  # the episode means: human-model steps, the same for every method
             cav = is_cav
             self.totals.add_rewards(self.time_s, rewards.cooperation_factor[cav], rewards.self_reward[cav],

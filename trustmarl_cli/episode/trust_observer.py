@@ -3,7 +3,8 @@
 `TrustObserver` is the stateful side of Section 4.2 inside a SUMO episode. At each
 of its steps it finds every neighbour j that is in an interaction role towards a
 CAV i, asks the pure δ functions of `trust.evidence` for a verdict, and applies
-Eq 17 through `trust.update.observe_interactions`. It remembers what the next
+Eq 17 through `trust.update.observe_interactions` (episode/trust_roles.py, the
+reference; episode/trust_kernel.py, the same fused, which runs). It remembers what the next
 step compares against (speeds, lanes, leaders, followers, intents) and when each
 pair was last judged in each role, so that a pair gets at most one update per
 role per judging period.
@@ -26,27 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
+from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep
 from trustmarl_cli.spec.models import TrustEvidenceSpec
-from trustmarl_cli.traffic import idm
-from trustmarl_cli.traffic.human_driver import (
-    ACCEL_LANE,
-    LEFT,
-    HumanDecisions,
-    RoadState,
-    leader_speed,
-    with_lane_end_obstacle,
-)
-from trustmarl_cli.trust.evidence import (
-    delta_close_follower,
-    delta_cut_in,
-    delta_leader_brake,
-    delta_target_follower,
-)
+from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, HumanDecisions, RoadState
 from trustmarl_cli.trust.params import TrustParams
-from trustmarl_cli.trust.update import INITIAL_CAPACITY, PairMemory, TrustView, observe_interactions
+from trustmarl_cli.trust.update import INITIAL_CAPACITY, PairMemory, TrustView
 
-ROLES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # j's role towards i (Eq 18)
-TARGET_FOLLOWER, CUT_IN, CLOSE_FOLLOWER, LEADER_BRAKE = range(len(ROLES))
 MERGER_APPROACH_M = 50.0  # a CAV on the ramp this close to the acceleration lane is already trying to enter [m]
 NEVER = -np.inf  # last-judged time of a pair never judged [s]
 
@@ -69,21 +56,6 @@ class TrustObservation:
         return TrustObservation(none, none, none, np.zeros(0), np.zeros(0), np.full(n, -1, dtype=np.int64), view)
 
 
-@dataclass
-class _Intents:
-    """CAVs trying to enter a lane at the last step, and whom they watched there (fleet slots)."""
-
-    cav: np.ndarray
-    follower: np.ndarray
-    gap_m: np.ndarray
-    lane: np.ndarray
-
-    @staticmethod
-    def none() -> _Intents:
-        empty = np.zeros(0, dtype=np.int64)
-        return _Intents(empty, empty, np.zeros(0), empty)
-
-
 class TrustObserver:
     """Trust memory of one episode, updated from observed interactions (Eqs 17-18)."""
 
@@ -97,13 +69,8 @@ class TrustObserver:
         self._row_used = np.zeros(INITIAL_CAPACITY, dtype=bool)
         self._departed: list[np.ndarray] = []
         self._local = np.full(n_slots, -1, dtype=np.int64)
-        self._prev_speed = np.full(n_slots, np.nan)
-        self._prev_lane = np.full(n_slots, -1, dtype=np.int64)
-        self._prev_leader = np.full(n_slots, -1, dtype=np.int64)
-        self._prev_follower = np.full(n_slots, -1, dtype=np.int64)
-        self._prev_follower_gap = np.full(n_slots, np.nan)
-        self._prev_time = np.nan
-        self._intents = _Intents.none()
+        self._previous = PreviousStep.unseen(n_slots)
+        self._intents = Intents.none()
 
     # ------------------------------------------------------------------ slots and rows
     def departed(self, slots: np.ndarray) -> None:
@@ -163,83 +130,22 @@ class TrustObserver:
         if not is_cav.any() and self._intents.cav.size == 0:
             self._remember(time_s, road, human, slots)  # nobody judges: all-human traffic costs nothing here
             return TrustObservation.empty(n, view)
+        intents = self._intents
         self._local[slots] = np.arange(n)
-        nominal = self._nominal_accel(road, human)
-        pairs = [self._target_followers(road, accel_now, nominal),
-                 *self._own_lane_roles(time_s, road, human, is_cav, slots, nominal)]
+        watching = Intents(self._local[intents.cav], self._local[intents.follower], intents.gap_m, intents.lane)
         self._local[slots] = -1  # only this step's vehicles are ever mapped
-        truster, trusted, role, delta = (np.concatenate(column) for column in zip(*pairs))
-        evidence = ~np.isnan(delta)
-        truster, trusted, role, delta = truster[evidence], trusted[evidence], role[evidence], delta[evidence]
+        found = role_evidence_fused(time_s, road, human, accel_now, is_cav, slots, self._previous, watching,
+                                    self.params.scan_range_m, self.evidence)  # = role_evidence, fused for speed
+        truster, trusted, role, delta = found.truster, found.trusted, found.role, found.delta
         ri, rj = rows[truster], rows[trusted]
         due = time_s - self._last_judged[ri, rj, role] >= self._periods[role]
         truster, trusted, role, delta, ri, rj = (a[due] for a in (truster, trusted, role, delta, ri, rj))
         self._last_judged[ri, rj, role] = time_s
-        updated = np.empty(delta.size)
-        for r in range(len(ROLES)):  # a pair may be judged in several roles: one Eq 17 update per role
-            mine = np.flatnonzero(role == r)
-            if mine.size:  # within a role each CAV judges one neighbour at most, so pairs are unique
-                updated[mine] = observe_interactions(self.memory, ri[mine], rj[mine], delta[mine],
-                                                     self.params.alpha_hat, check_unique=False)
-        partner = self._partners(human, is_cav, pairs[0][:2])
+        # = update_by_role, fused for speed
+        updated = update_in_order(self.memory, ri, rj, role, delta, self.params.alpha_hat)
+        partner = self._partners(human, is_cav, (found.watcher, found.watched))
         self._remember(time_s, road, human, slots)
         return TrustObservation(truster, trusted, role, delta, updated, partner, view)
-
-    def _target_followers(self, road: RoadState, accel_now: np.ndarray, nominal: np.ndarray):
-        """Role target_follower: the pairs noted by `note_intents` at the last step, judged now."""
-        intents = self._intents
-        i, j = self._local[intents.cav], self._local[intents.follower]
-        present = (i >= 0) & (j >= 0)
-        i, j, gap_before, lane = i[present], j[present], intents.gap_m[present], intents.lane[present]
-        # Judging stops once i is in the lane, and there is nothing to judge once j has left it.
-        still = (road.lane[i] != lane) & (road.lane[j] == lane)
-        i, j, gap_before = i[still], j[still], gap_before[still]
-        gap_now = road.x[i] - road.length[i] - road.x[j]
-        delta = delta_target_follower(accel_now[j], nominal[j], gap_now, gap_before, road.speed[j], self.evidence)
-        return i, j, np.full(i.size, TARGET_FOLLOWER), delta
-
-    def _own_lane_roles(self, time_s: float, road: RoadState, human: HumanDecisions, is_cav: np.ndarray,
-                        slots: np.ndarray, nominal: np.ndarray):
-        """Roles cut_in, leader_brake (j = i's leader) and close_follower (j = i's follower), i a CAV."""
-        d_s, own = self.params.scan_range_m, human.own
-        cav = np.flatnonzero(is_cav)
-        # --- j = the leader within the scan range
-        has_leader = (own.leader[cav] >= 0) & (own.leader_gap[cav] <= d_s)
-        li, lj = cav[has_leader], own.leader[cav[has_leader]]
-        same_leader = self._prev_leader[slots[li]] == slots[lj]
-        changed_lane = (self._prev_lane[slots[lj]] >= 0) & (self._prev_lane[slots[lj]] != road.lane[lj])
-        cut = ~same_leader & changed_lane & ~np.isnan(self._prev_speed[slots[li]])
-        ci, cj = li[cut], lj[cut]
-        cut_delta = delta_cut_in(own.leader_gap[ci], road.speed[ci], road.speed[cj], self.evidence)
-
-        bi, bj = li[same_leader], lj[same_leader]
-        dt = time_s - self._prev_time
-        decel = -(road.speed - self._prev_speed[slots]) / dt if dt > 0 else np.full(slots.size, np.nan)
-        brake_delta = delta_leader_brake(np.nan_to_num(decel[bj], nan=0.0), self._brake_reason(human, decel, nominal)[bj],
-                                         self.evidence)
-        # --- j = the follower within the scan range, the same one as at the last step
-        has_follower = (own.follower[cav] >= 0) & (own.follower_gap[cav] <= d_s)
-        fi, fj = cav[has_follower], own.follower[cav[has_follower]]
-        stable = self._prev_follower[slots[fi]] == slots[fj]
-        fi, fj = fi[stable], fj[stable]
-        follow_delta = delta_close_follower(own.follower_gap[fi], self._prev_follower_gap[slots[fi]], road.speed[fj],
-                                            road.speed[fi], self.evidence)
-        return ((ci, cj, np.full(ci.size, CUT_IN), cut_delta),
-                (fi, fj, np.full(fi.size, CLOSE_FOLLOWER), follow_delta),
-                (bi, bj, np.full(bi.size, LEADER_BRAKE), brake_delta))
-
-    def _nominal_accel(self, road: RoadState, human: HumanDecisions) -> np.ndarray:
-        """What a nominal Table 2 driver would do in each vehicle's place: IDM towards its leader or lane end."""
-        gap, speed_ahead = with_lane_end_obstacle(road, human.own.leader_gap, leader_speed(road, human.own.leader))
-        return idm.idm_acceleration(road.speed, gap, speed_ahead)
-
-    def _brake_reason(self, human: HumanDecisions, decel: np.ndarray, nominal: np.ndarray) -> np.ndarray:
-        """Whether each vehicle's own situation asked for braking: nominal IDM, its leader braking, or a merger."""
-        level = self.evidence.reason_brake_mps2
-        own = human.own
-        ahead_brakes = np.where(own.leader >= 0, decel[np.maximum(own.leader, 0)], 0.0)
-        with np.errstate(invalid="ignore"):
-            return (-nominal >= level) | (ahead_brakes >= level) | human.merge_encounter
 
     @staticmethod
     def _partners(human: HumanDecisions, is_cav: np.ndarray, watched) -> np.ndarray:
@@ -251,12 +157,13 @@ class TrustObserver:
 
     def _remember(self, time_s: float, road: RoadState, human: HumanDecisions, slots: np.ndarray) -> None:
         own = human.own
-        self._prev_speed[slots] = road.speed
-        self._prev_lane[slots] = road.lane
-        self._prev_leader[slots] = np.where(own.leader >= 0, slots[np.maximum(own.leader, 0)], -1)
-        self._prev_follower[slots] = np.where(own.follower >= 0, slots[np.maximum(own.follower, 0)], -1)
-        self._prev_follower_gap[slots] = own.follower_gap
-        self._prev_time = time_s
+        previous = self._previous
+        previous.speed[slots] = road.speed
+        previous.lane[slots] = road.lane
+        previous.leader[slots] = np.where(own.leader >= 0, slots[np.maximum(own.leader, 0)], -1)
+        previous.follower[slots] = np.where(own.follower >= 0, slots[np.maximum(own.follower, 0)], -1)
+        previous.follower_gap[slots] = own.follower_gap
+        previous.time_s = time_s
 
     # ------------------------------------------------------------------ after the controller acted
     def note_intents(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, lateral: np.ndarray) -> None:
@@ -269,10 +176,10 @@ class TrustObserver:
         direction = np.where(merging, LEFT, np.where(is_cav, lateral, 0)).astype(np.int64)
         wants = np.flatnonzero(direction != 0)
         if not wants.size:
-            self._intents = _Intents.none()
+            self._intents = Intents.none()
             return
         target = road.index.neighbors(road.lane + direction)
         f = target.follower[wants]
         ok = (f >= 0) & (target.follower_gap[wants] <= self.params.scan_range_m)
         w = wants[ok]
-        self._intents = _Intents(slots[w], slots[f[ok]], target.follower_gap[w], road.lane[w] + direction[w])
+        self._intents = Intents(slots[w], slots[f[ok]], target.follower_gap[w], road.lane[w] + direction[w])

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.update import TrustView, UniformTrust, pairs_in_scan_range
 
 
 def safety_reward(headway_m, d_safe_m: float) -> np.ndarray:
@@ -131,3 +132,20 @@ def agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, p
                              params.tau)
     uniform = cooperative_reward(pair_i, pair_j, np.full(pair_i.shape, params.initial_trust), r_self)
     return AgentRewards(r_self, r_coop, lam, total_reward(r_self, r_coop, lam), uniform)
+
+
+def step_rewards(x_m, is_cav, partner, headway_m, jerk_mps3, speed_mps, trust: TrustView | UniformTrust,
+                 params: TrustParams) -> AgentRewards:
+    """Eqs 7-13 of one decision step from the vehicles' state: N_i(t) of Eq 12 (`pairs_in_scan_range`, d_s of
+    Table 2), T_ij of those pairs and of each vehicle's partner (`trust`), then `agent_rewards`.
+
+    `x_m` corridor positions [m], `partner` each vehicle's interaction partner for λ (Eq 13; local index,
+    -1: none), `headway_m` [m] (+inf: no leader), `jerk_mps3` [m/s^3], `speed_mps` [m/s]. The per-equation
+    reference of `rewards_kernel.step_rewards_fused` (tests/test_trust_kernel.py).
+    """
+    pair_i, pair_j = pairs_in_scan_range(x_m, is_cav, params.scan_range_m)
+    pair_trust = trust.between(pair_i, pair_j)
+    partner_trust = np.full(np.asarray(x_m).size, np.nan)
+    has = np.flatnonzero(partner >= 0)
+    partner_trust[has] = trust.between(has, partner[has])
+    return agent_rewards(headway_m, jerk_mps3, speed_mps, pair_i, pair_j, pair_trust, partner_trust, params)

@@ -1,0 +1,253 @@
+"""Micro-benchmark: the trust observer's step and the rewards of one decision step, reference against fused.
+
+Three pure parts of the 1 s decision step, each timed as reference and fused kernel on the same
+states, recorded at every decision step of a short real episode on the 1.5 km test network:
+
+    role evidence   trust_roles.role_evidence  vs trust_kernel.role_evidence_fused     (Eq 18, four roles)
+    Eq 17 update    trust_roles.update_by_role vs trust_kernel.update_in_order
+    rewards         rewards.step_rewards       vs rewards_kernel.step_rewards_fused    (N_i, Eqs 7-13)
+
+and, in the episode itself, the whole `TrustObserver.observe` with the reference parts and with the
+fused ones, call by call on the same observer state (the reference runs on a copy). Every output is
+checked equal bit for bit. Prints the median µs per call and the numpy operations per call.
+
+    .venv/bin/python bench/trust_kernel.py
+    .venv/bin/python bench/trust_kernel.py --method trust-sensitive-hv --penetration 50 --density 1200
+
+"numpy operations" are counted as in bench/human_model.py: ufunc calls (array operators included), array
+functions (np.where, np.concatenate, ...) and indexing that reach numpy from Python; array methods without
+a ufunc (reshape, astype, copy) and arrays made from scalars alone (np.full, np.arange) are not counted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import time
+
+import numpy as np
+
+from trustmarl_cli.episode import stepper, trust_observer
+from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
+from trustmarl_cli.episode.trust_roles import role_evidence, update_by_role
+from trustmarl_cli.trust.rewards import step_rewards
+from trustmarl_cli.trust.rewards_kernel import step_rewards_fused
+from trustmarl_cli.trust.update import PairMemory
+
+PARTS = {
+    "role evidence": (role_evidence, role_evidence_fused),
+    "Eq 17 update": (update_by_role, update_in_order),
+    "rewards": (step_rewards, step_rewards_fused),
+}
+
+
+def _same(got, want) -> bool:
+    """Equal bit for bit (NaN where NaN), dtypes included, field by field for dataclasses."""
+    if dataclasses.is_dataclass(got):
+        return all(_same(getattr(got, f.name), getattr(want, f.name)) for f in dataclasses.fields(got)
+                   if isinstance(getattr(got, f.name), np.ndarray))
+    return got.dtype == want.dtype and np.array_equal(got, want, equal_nan=got.dtype.kind == "f")
+
+
+class Recorder:
+    """Wraps the three parts in the stepper and observer modules: records their arguments, and times the whole
+    `TrustObserver.observe` with the reference parts (on a copy of the observer) and with the fused ones."""
+
+    def __init__(self):
+        self.calls = {name: [] for name in PARTS}
+        self.observe_ns = {"reference": [], "fused": []}
+        self.observe_equal = True
+
+    def install(self):
+        original_observe = trust_observer.TrustObserver.observe
+        recorder = self
+
+        def role(*args):
+            recorder.calls["role evidence"].append(copy.deepcopy(args))
+            return role_evidence_fused(*args)
+
+        def update(memory, *args):
+            recorder.calls["Eq 17 update"].append(args)  # replayed on copies of the episode's final memory
+            return update_in_order(memory, *args)
+
+        def rewards(*args):
+            recorder.calls["rewards"].append(args)  # the view reads the final memory: the same for both
+            return step_rewards_fused(*args)
+
+        def run(parts, observer, args):
+            trust_observer.role_evidence_fused, trust_observer.update_in_order = parts
+            start = time.perf_counter_ns()
+            out = original_observe(observer, *args)
+            return out, time.perf_counter_ns() - start
+
+        def observe(observer, *args):
+            run((role, update), copy.deepcopy(observer), args)  # records the parts' arguments, not timed
+            reference, reference_ns = run((role_evidence, update_by_role), copy.deepcopy(observer), args)
+            fused, fused_ns = run((role_evidence_fused, update_in_order), observer, args)
+            recorder.observe_ns["reference"].append(reference_ns)
+            recorder.observe_ns["fused"].append(fused_ns)
+            recorder.observe_equal &= _same(fused, reference)
+            return fused
+
+        saved = (trust_observer.role_evidence_fused, trust_observer.update_in_order, stepper.step_rewards_fused,
+                 trust_observer.TrustObserver.observe)
+        stepper.step_rewards_fused, trust_observer.TrustObserver.observe = rewards, observe
+        return saved
+
+    @staticmethod
+    def uninstall(saved):
+        (trust_observer.role_evidence_fused, trust_observer.update_in_order, stepper.step_rewards_fused,
+         trust_observer.TrustObserver.observe) = saved
+
+
+def record_episode(method: str, penetration: float, density_vph: float, seed: int, duration_s: float):
+    """Run one episode on the tests' 1.5 km network, recording every call of the three parts."""
+    from trustmarl_cli.episode.loop import run_episode
+    from trustmarl_cli.spec import GeometrySpec, JobSpec, ScenarioSpec
+
+    tiny = GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300)
+    job = JobSpec(method=method, penetration=penetration, density=density_vph, seed=seed, code_version="bench",
+                  scenario=ScenarioSpec(geometry=tiny, warmup_s=60, duration_s=duration_s, max_drain_s=200))
+    recorder, memory = Recorder(), []
+    original_init = trust_observer.TrustObserver.__init__
+
+    def keep(observer, *args, **kwargs):
+        original_init(observer, *args, **kwargs)
+        memory.append(observer.memory)
+
+    trust_observer.TrustObserver.__init__ = keep
+    saved = recorder.install()
+    try:
+        run_episode(job)
+    finally:
+        recorder.uninstall(saved)
+        trust_observer.TrustObserver.__init__ = original_init
+    return recorder, memory[-1]
+
+
+def _arguments(name: str, call, memory: PairMemory):
+    return (memory, *call) if name == "Eq 17 update" else call
+
+
+def median_us(name: str, calls, memory: PairMemory, repeat: int) -> tuple[dict[str, float], bool]:
+    """Median wall time of one call of the reference and the fused part [µs], and whether all outputs agree.
+
+    The two alternate call by call, so a busy machine slows both alike; the update runs on one copy of the
+    episode's final memory each (they stay equal while the outputs do).
+    """
+    reference, fused = PARTS[name]
+    memories = {"reference": copy.deepcopy(memory), "fused": copy.deepcopy(memory)}
+    times, equal = {"reference": [], "fused": []}, True
+    for call in calls:
+        for _ in range(repeat):
+            out = {}
+            for label, fn in (("reference", reference), ("fused", fused)):
+                args = _arguments(name, call, memories[label])
+                start = time.perf_counter_ns()
+                out[label] = fn(*args)
+                times[label].append(time.perf_counter_ns() - start)
+            equal &= _same(out["fused"], out["reference"])
+    return {label: float(np.median(t)) / 1e3 for label, t in times.items()}, equal
+
+
+def count_numpy_operations(fn, *args) -> tuple[int, int]:
+    """Numpy operations one call of fn makes (module docstring: what is counted): (ufuncs and array
+    functions, indexing). Arrays inside dataclasses and a PairMemory's table are counted too."""
+    calls = [0, 0]
+
+    def plain(value):
+        if isinstance(value, Counted):
+            return value.view(np.ndarray)
+        if isinstance(value, (list, tuple)):
+            return type(value)(plain(v) for v in value)
+        return value
+
+    def counted(value):
+        if isinstance(value, np.ndarray) and not isinstance(value, Counted):
+            return value.view(Counted)
+        if isinstance(value, tuple):
+            return tuple(counted(v) for v in value)
+        return value
+
+    class Counted(np.ndarray):
+        def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+            calls[0] += 1
+            kwargs = {k: plain(v) for k, v in kwargs.items()}
+            return counted(getattr(ufunc, method)(*plain(inputs), **kwargs))
+
+        def __array_function__(self, func, types, args, kwargs):
+            calls[0] += 1
+            return counted(func(*plain(args), **{k: plain(v) for k, v in kwargs.items()}))
+
+        def __getitem__(self, key):
+            calls[1] += 1
+            return counted(self.view(np.ndarray)[plain(key)])
+
+        def __setitem__(self, key, value):
+            calls[1] += 1
+            self.view(np.ndarray)[plain(key)] = plain(value)
+
+    def wrap(obj):
+        if isinstance(obj, np.ndarray):
+            return counted(obj)
+        if isinstance(obj, PairMemory):
+            twin = copy.copy(obj)
+            twin._table = counted(obj._table.copy())
+            return twin
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+            fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+            return dataclasses.replace(obj, **{k: wrap(v) for k, v in fields.items()
+                                               if isinstance(v, np.ndarray) or dataclasses.is_dataclass(v)
+                                               or isinstance(v, PairMemory)})
+        return obj
+
+    wrapped = [wrap(copy.deepcopy(a) if isinstance(a, PairMemory) else a) for a in args]
+    asarray = np.asarray
+    np.asarray = np.asanyarray  # keep the counting arrays through the functions' np.asarray
+    try:
+        fn(*wrapped)
+    finally:
+        np.asarray = asarray
+    return calls[0], calls[1]
+
+
+def report(name: str, calls, memory: PairMemory, repeat: int) -> None:
+    timings, equal = median_us(name, calls, memory, repeat)
+    sample = calls[:: max(1, len(calls) // 20)]
+    ops = {label: np.median([count_numpy_operations(fn, *_arguments(name, call, memory)) for call in sample],
+                            axis=0).astype(int)
+           for label, fn in zip(("reference", "fused"), PARTS[name])}
+    print(f"{name}: {len(calls)} calls, outputs {'equal bit for bit' if equal else 'DIFFER'}")
+    for label in ("reference", "fused"):
+        compute, indexing = ops[label]
+        print(f"  {label:9s} {timings[label]:7.1f} µs/call  {compute + indexing:4d} numpy operations/call "
+              f"({compute} ufuncs and array functions, {indexing} indexing)")
+    print(f"  speed-up  {timings['reference'] / timings['fused']:.2f}x")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--method", default="game-theory")
+    parser.add_argument("--penetration", type=float, default=70.0, help="CAV share [%]")
+    parser.add_argument("--density", type=float, default=1800.0, help="mainline demand [veh/h]")
+    parser.add_argument("--duration", type=float, default=600.0, help="collection time [s]")
+    parser.add_argument("--repeat", type=int, default=10, help="calls per recorded state and function")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    recorder, memory = record_episode(args.method, args.penetration, args.density, args.seed, args.duration)
+    sizes = [call[1].x.size for call in recorder.calls["role evidence"]]
+    print(f"{args.method}, {args.penetration:g} % CAVs, {args.density:g} veh/h, {args.duration:g} s, 1.5 km network: "
+          f"{len(sizes)} observer steps, {min(sizes)}-{max(sizes)} vehicles (median {int(np.median(sizes))})")
+    observe = {label: float(np.median(t)) / 1e3 for label, t in recorder.observe_ns.items()}
+    print(f"TrustObserver.observe in the episode: reference parts {observe['reference']:.1f} µs/call, fused "
+          f"{observe['fused']:.1f} µs/call ({observe['reference'] / observe['fused']:.2f}x), outputs "
+          f"{'equal bit for bit' if recorder.observe_equal else 'DIFFER'}")
+    for name, calls in recorder.calls.items():
+        for _ in range(3):  # warm up
+            median_us(name, calls[:5], memory, 1)
+        report(name, calls, memory, args.repeat)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,196 @@
+"""The fused trust kernels equal their per-equation references, bit for bit: the four roles' δ (Eq 18), the
+Eq 17 update and the rewards of Eqs 7-13 on random states, and every table of three short SUMO episodes."""
+
+import copy
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from test_episode import _job
+from test_human_kernel import road_states
+
+from trustmarl_cli.episode import stepper, trust_observer
+from trustmarl_cli.episode.loop import run_episode
+from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
+from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep, role_evidence, update_by_role
+from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.traffic.human_driver import human_decisions
+from trustmarl_cli.trust.params import TrustParams
+from trustmarl_cli.trust.rewards import step_rewards
+from trustmarl_cli.trust.rewards_kernel import step_rewards_fused
+from trustmarl_cli.trust.update import PairMemory, TrustView
+
+EVIDENCE = (
+    TrustEvidenceSpec(),
+    # every margin at its lower bound, so that equalities sit on the thresholds
+    TrustEvidenceSpec(yield_margin_mps2=0.0, gap_tolerance_m=0.0, nominal_brake_margin_mps2=0.0,
+                      reason_brake_mps2=0.0, min_judge_speed_mps=0.0),
+)
+
+
+def _assert_identical(got, want, fields) -> None:
+    for name in fields:
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        # bit for bit: the same float operations on the same operands, NaN where the reference has NaN
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+
+
+def _near(draw, value: float, offsets) -> float:
+    """value, or value plus one of the offsets (the thresholds of the δ rules), or NaN."""
+    return draw(st.one_of(st.just(value), st.sampled_from(offsets).map(lambda d: value + d), st.just(np.nan)))
+
+
+@st.composite
+def observer_steps(draw):
+    """A road with its human decisions, CAVs, fleet slots, the observer's memory of the last step and intents."""
+    road, params = draw(road_states())
+    human = human_decisions(road, params)
+    n = road.x.size
+    n_slots = n + draw(st.integers(0, 5))
+    slots = np.array(draw(st.permutations(range(n_slots)))[:n], dtype=np.int64)
+    is_cav = np.array(draw(st.lists(st.booleans(), min_size=n, max_size=n)), dtype=bool)
+    accel_now = np.array(draw(st.lists(st.floats(-6.0, 3.0), min_size=n, max_size=n)), dtype=float)
+
+    # The last step: mostly the same leader, follower and lane, speeds and gaps at the rules' thresholds.
+    previous = PreviousStep.unseen(n_slots)
+    own = human.own
+    for k in range(n):
+        s = slots[k]
+        others = st.sampled_from([-1, *range(n_slots)])
+        leader_slot = int(slots[own.leader[k]]) if own.leader[k] >= 0 else -1
+        follower_slot = int(slots[own.follower[k]]) if own.follower[k] >= 0 else -1
+        previous.leader[s] = draw(st.one_of(st.just(leader_slot), st.just(leader_slot), others))
+        previous.follower[s] = draw(st.one_of(st.just(follower_slot), st.just(follower_slot), others))
+        previous.lane[s] = draw(st.sampled_from([int(road.lane[k]), int(road.lane[k]), -1, 0, 1, 2]))
+        previous.speed[s] = _near(draw, float(road.speed[k]), (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, -1.0, 0.25))
+        previous.follower_gap[s] = _near(draw, float(own.follower_gap[k]), (0.0, 0.5, -0.5, 2.0, -2.0))
+    time_s = 100.0
+    previous.time_s = draw(st.sampled_from([time_s - 1.0, time_s - 1.0, time_s - 2.0, time_s, np.nan]))
+
+    # Intents: CAVs watching a follower in another lane (or one that left it, or a vehicle gone: -1).
+    m = draw(st.integers(0, min(n, 6)))
+    cav = np.array(draw(st.lists(st.integers(-1, n - 1), min_size=m, max_size=m)), dtype=np.int64)
+    follower = np.array(draw(st.lists(st.integers(-1, n - 1), min_size=m, max_size=m)), dtype=np.int64)
+    lane = np.array([int(road.lane[f]) if f >= 0 and draw(st.booleans()) else draw(st.sampled_from([0, 1, 2]))
+                     for f in follower], dtype=np.int64)
+    gap = np.array([_near(draw, float(road.x[c] - road.length[c] - road.x[f]) if c >= 0 and f >= 0 else 10.0,
+                          (0.5, -0.5, 3.0)) for c, f in zip(cav, follower)], dtype=float)
+    intents = Intents(cav, follower, gap, lane)
+    scan_range = draw(st.sampled_from([100.0, 30.0]))
+    return (time_s, road, human, accel_now, is_cav, slots, previous, intents, scan_range,
+            draw(st.sampled_from(EVIDENCE)))
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(observer_steps())
+def test_fused_role_evidence_equals_the_reference(step):
+    reference = role_evidence(*step)
+    _assert_identical(role_evidence_fused(*step), reference,
+                      ("truster", "trusted", "role", "delta", "watcher", "watched"))
+    # what the examples exercise (pytest --hypothesis-show-statistics)
+    for r, name in enumerate(ROLES):
+        judged = reference.delta[reference.role == r]
+        event(f"{name}: {'none' if not judged.size else 'both' if np.ptp(judged) else int(judged[0])}")
+
+
+@st.composite
+def updates(draw):
+    """A pair memory and one step's judged pairs in role order: unique within a role, sometimes across roles."""
+    capacity = draw(st.sampled_from([4, 8]))
+    memory = PairMemory(capacity, initial_trust=draw(st.sampled_from([0.5, 0.3])))
+    known = draw(st.lists(st.tuples(st.integers(0, capacity - 1), st.integers(0, capacity - 1),
+                                    st.floats(0.0, 1.0)), max_size=20))
+    for i, j, t in known:
+        memory.write([i], [j], [t])
+    ri, rj, role = [], [], []
+    for r in range(len(ROLES)):
+        pairs = draw(st.lists(st.tuples(st.integers(0, capacity + 2), st.integers(0, capacity + 2)),
+                              unique=True, max_size=6))  # rows past the capacity: the table grows
+        ri += [i for i, _ in pairs]
+        rj += [j for _, j in pairs]
+        role += [r] * len(pairs)
+    delta = draw(st.lists(st.sampled_from([0.0, 1.0]), min_size=len(ri), max_size=len(ri)))
+    return memory, np.array(ri, dtype=np.int64), np.array(rj, dtype=np.int64), np.array(role, dtype=np.int64), \
+        np.array(delta), draw(st.sampled_from([0.6, 0.3]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(updates())
+def test_fused_update_equals_the_reference(update):
+    memory, *rest = update
+    fused_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
+    got, want = update_in_order(fused_memory, *rest), update_by_role(reference_memory, *rest)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    everyone = np.arange(max(fused_memory.capacity, reference_memory.capacity) + 1)
+    i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
+    assert np.array_equal(fused_memory.lookup(i, j), reference_memory.lookup(i, j))
+    assert np.array_equal(fused_memory.known(i, j), reference_memory.known(i, j))
+    ri, rj = rest[0], rest[1]
+    event(f"a pair in two roles: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
+
+
+PARAMS = (
+    TrustParams(),
+    TrustParams(initial_trust=0.0, tau=0.0, w_safety=0.0, d_safe_m=0.0),
+    TrustParams(initial_trust=0.3, tau=0.7, w_comfort=0.0, w_efficiency=2.0, scan_range_m=20.0),
+)
+
+
+@st.composite
+def reward_steps(draw):
+    """Positions with ties and neighbours exactly d_s apart, CAVs, partners, and a memory with known pairs."""
+    params = draw(st.sampled_from(PARAMS))
+    n = draw(st.integers(1, 30))
+    x = []
+    for _ in range(n):
+        if x and draw(st.booleans()):
+            x.append(draw(st.sampled_from(x)) + draw(st.sampled_from([0.0, params.scan_range_m, -params.scan_range_m,
+                                                                        0.5, -0.5])))
+        else:
+            x.append(draw(st.integers(0, 4000)) * 0.5)
+    x = np.array(x, dtype=float)  # [m]
+    is_cav = np.array(draw(st.lists(st.booleans(), min_size=n, max_size=n)), dtype=bool)
+    partner = np.array(draw(st.lists(st.integers(-1, n - 1), min_size=n, max_size=n)), dtype=np.int64)
+    headway = np.array(draw(st.lists(st.one_of(st.just(np.inf), st.just(params.d_safe_m), st.floats(0.0, 200.0)),
+                                     min_size=n, max_size=n)), dtype=float)  # [m]
+    jerk = np.array(draw(st.lists(st.one_of(st.just(0.0), st.floats(-20.0, 20.0)), min_size=n, max_size=n)))
+    speed = np.array(draw(st.lists(st.one_of(st.just(params.v_desired_mps), st.floats(0.0, 40.0)),
+                                   min_size=n, max_size=n)))  # [m/s]
+    memory = PairMemory(8, initial_trust=params.initial_trust)
+    rows = np.array(draw(st.permutations(range(n + 3)))[:n], dtype=np.int64)
+    for _ in range(draw(st.integers(0, 3 * n))):
+        memory.write([draw(st.sampled_from(rows))], [draw(st.sampled_from(rows))],
+                     [draw(st.one_of(st.just(0.0), st.floats(0.0, 1.0)))])
+    view = TrustView(memory, rows, params.tau, params.initial_trust)
+    return x, is_cav, partner, headway, jerk, speed, view, params
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(reward_steps())
+def test_fused_rewards_equal_the_reference(step):
+    reference = step_rewards(*step)
+    _assert_identical(step_rewards_fused(*step), reference,
+                      ("self_reward", "cooperative", "cooperation_factor", "total", "cooperative_uniform"))
+    event(f"a CAV with neighbours: {bool((reference.cooperative != reference.self_reward).any())}")
+
+
+@pytest.mark.parametrize("method, penetration", [("human", 50.0), ("trust-sensitive-hv", 70.0),
+                                                 ("game-theory", 60.0)])
+def test_episode_tables_are_the_same_with_the_references(monkeypatch, method, penetration):
+    """The observer and the stepper run the fused kernels; with the references in their place every table is
+    the same."""
+    job = _job(method=method, penetration=penetration, density=1200)
+    fused = run_episode(job)
+    monkeypatch.setattr(trust_observer, "role_evidence_fused", role_evidence)
+    monkeypatch.setattr(trust_observer, "update_in_order", update_by_role)
+    monkeypatch.setattr(stepper, "step_rewards_fused", step_rewards)
+    reference = run_episode(job)
+    assert fused.keys() == reference.keys()
+    for name in fused:
+        got, want = (tables[name].to_pandas() for tables in (fused, reference))
+        if name == "episodes":
+            got, want = got.drop(columns="wall_time_s"), want.drop(columns="wall_time_s")
+        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=name)
