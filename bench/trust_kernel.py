@@ -1,7 +1,7 @@
 """Micro-benchmark: the trust observer's step and the rewards of one decision step, reference against fused.
 
 Three pure parts of the 1 s decision step, each timed as reference and fused kernel on the same
-states, recorded at every decision step of a short real episode on the 1.5 km test network:
+states, recorded at every decision step of a short real episode (by default on the 1.5 km test network):
 
     role evidence   trust_roles.role_evidence  vs trust_kernel.role_evidence_fused     (Eq 18, four roles)
     Eq 17 update    trust_roles.update_by_role vs trust_kernel.update_in_order
@@ -13,6 +13,7 @@ checked equal bit for bit. Prints the median µs per call and the numpy operatio
 
     .venv/bin/python bench/trust_kernel.py
     .venv/bin/python bench/trust_kernel.py --method trust-sensitive-hv --penetration 50 --density 1200
+    .venv/bin/python bench/trust_kernel.py --network paper --duration 300   # 50-150 vehicles a step
 
 "numpy operations" are counted as in bench/human_model.py: ufunc calls (array operators included), array
 functions (np.where, np.concatenate, ...) and indexing that reach numpy from Python; array methods without
@@ -101,14 +102,20 @@ class Recorder:
          trust_observer.TrustObserver.observe) = saved
 
 
-def record_episode(method: str, penetration: float, density_vph: float, seed: int, duration_s: float):
-    """Run one episode on the tests' 1.5 km network, recording every call of the three parts."""
+NETWORKS = {"tiny": "1.5 km network", "paper": "paper network"}
+
+
+def record_episode(method: str, penetration: float, density_vph: float, seed: int, duration_s: float,
+                   network: str = "tiny"):
+    """Run one episode (the tests' 1.5 km network, or the paper's), recording every call of the three parts."""
     from trustmarl_cli.episode.loop import run_episode
     from trustmarl_cli.spec import GeometrySpec, JobSpec, ScenarioSpec
 
-    tiny = GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300)
+    geometry = (GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300) if network == "tiny"
+                else GeometrySpec())
     job = JobSpec(method=method, penetration=penetration, density=density_vph, seed=seed, code_version="bench",
-                  scenario=ScenarioSpec(geometry=tiny, warmup_s=60, duration_s=duration_s, max_drain_s=200))
+                  scenario=ScenarioSpec(geometry=geometry, warmup_s=60 if network == "tiny" else 300,
+                                        duration_s=duration_s, max_drain_s=200))
     recorder, memory = Recorder(), []
     original_init = trust_observer.TrustObserver.__init__
 
@@ -234,10 +241,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=600.0, help="collection time [s]")
     parser.add_argument("--repeat", type=int, default=10, help="calls per recorded state and function")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--network", choices=sorted(NETWORKS), default="tiny",
+                        help="the tests' 1.5 km network (60 s warm-up) or the paper's (300 s warm-up)")
     args = parser.parse_args()
-    recorder, memory = record_episode(args.method, args.penetration, args.density, args.seed, args.duration)
+    recorder, memory = record_episode(args.method, args.penetration, args.density, args.seed, args.duration,
+                                      args.network)
     sizes = [call[1].x.size for call in recorder.calls["role evidence"]]
-    print(f"{args.method}, {args.penetration:g} % CAVs, {args.density:g} veh/h, {args.duration:g} s, 1.5 km network: "
+    print(f"{args.method}, {args.penetration:g} % CAVs, {args.density:g} veh/h, {args.duration:g} s, {NETWORKS[args.network]}: "
           f"{len(sizes)} observer steps, {min(sizes)}-{max(sizes)} vehicles (median {int(np.median(sizes))})")
     observe = {label: float(np.median(t)) / 1e3 for label, t in recorder.observe_ns.items()}
     print(f"TrustObserver.observe in the episode: reference parts {observe['reference']:.1f} µs/call, fused "
