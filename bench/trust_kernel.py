@@ -247,8 +247,8 @@ def main() -> None:
     recorder, memory = record_episode(args.method, args.penetration, args.density, args.seed, args.duration,
                                       args.network)
     sizes = [call[1].x.size for call in recorder.calls["role evidence"]]
-    print(f"{args.method}, {args.penetration:g} % CAVs, {args.density:g} veh/h, {args.duration:g} s, {NETWORKS[args.network]}: "
-          f"{len(sizes)} observer steps, {min(sizes)}-{max(sizes)} vehicles (median {int(np.median(sizes))})")
+    print(f"{args.method}, {args.penetration:g} % CAVs, {args.density:g} veh/h, {args.duration:g} s, "
+          f"{NETWORKS[args.network]}: {len(sizes)} observer steps, {min(sizes)}-{max(sizes)} vehicles (median {int(np.median(sizes))})")
     observe = {label: float(np.median(t)) / 1e3 for label, t in recorder.observe_ns.items()}
     print(f"TrustObserver.observe in the episode: reference parts {observe['reference']:.1f} µs/call, fused "
           f"{observe['fused']:.1f} µs/call ({observe['reference'] / observe['fused']:.2f}x), outputs "

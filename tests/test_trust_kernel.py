@@ -84,6 +84,8 @@ def observer_steps(draw):
             draw(st.sampled_from(EVIDENCE)))
 
 
+# speeds of a few 1e-300 m/s overflow a time gap to inf, in the reference as in the kernel
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(observer_steps())
 def test_fused_role_evidence_equals_the_reference(step):

@@ -3,11 +3,11 @@
 `TrustObserver` is the stateful side of Section 4.2 inside a SUMO episode. At each
 of its steps it finds every neighbour j that is in an interaction role towards a
 CAV i, asks the pure δ functions of `trust.evidence` for a verdict, and applies
-Eq 17 through `trust.update.observe_interactions` (episode/trust_roles.py, the
-reference; episode/trust_kernel.py, the same fused, which runs). It remembers what the next
-step compares against (speeds, lanes, leaders, followers, intents) and when each
-pair was last judged in each role, so that a pair gets at most one update per
-role per judging period.
+Eq 17 through `trust.update.observe_interactions` (the per-role reference in
+episode/trust_roles.py; episode/trust_kernel.py, the same fused, is what runs).
+It remembers what the next step compares against (speeds, lanes, leaders,
+followers, intents) and when each pair was last judged in each role, so that a
+pair gets at most one update per role per judging period.
 
 Roles (docs/decisions/trust_integration.md):
 - target_follower: j follows in the lane i is trying to enter, until i is in it;
