@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import play_games
+from trustmarl_cli.control.games_kernel import play_games_fused
 from trustmarl_cli.control.params import EpisodeParams
 
 
@@ -45,6 +45,7 @@ class GameTheoryController:
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
         accel = state.human.accel_override.copy()  # IDM, and nominal yielding to merging humans
         lateral = np.zeros(state.road.x.size, dtype=np.int8)  # every CAV lane change goes through a game
-        played = play_games(state, cav_index, self.params, accel, lateral)  # typed by the partner, no trust
+        # typed by the partner, no trust; = lane_change_games.play_games, batched for speed
+        played = play_games_fused(state, cav_index, self.params, accel, lateral)
         return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
                        n_cooperative_games=played.n_cooperative)

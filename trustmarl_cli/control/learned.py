@@ -37,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import keeps_gaps, play_games
+from trustmarl_cli.control.games_kernel import play_games_fused
+from trustmarl_cli.control.lane_change_games import keeps_gaps
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.spec import ScenarioSpec
@@ -172,7 +173,8 @@ class LateralGate:
             return hint
         lateral = np.zeros(state.road.x.size, dtype=np.int8)
         accel = np.full(state.road.x.size, np.nan)  # scratch: only the egos' lateral codes are read
-        play_games(state, cav_index, self.params, accel, lateral, self._trust(state), followers_respond=False)
+        # = lane_change_games.play_games, batched for speed
+        play_games_fused(state, cav_index, self.params, accel, lateral, self._trust(state), followers_respond=False)
         return lateral[cav_index].astype(float)
 
     def _trust(self, state: TrafficState):
@@ -210,7 +212,7 @@ class LateralGate:
             human = state.human
             # The game's egos are the CAVs whose policy proposes a change (or must merge).
             gated = replace(state, human=replace(human, lateral=want))
-            n_games, n_coop = play_games(gated, proposing, self.params, plan, lateral, self._trust(gated))
+            n_games, n_coop = play_games_fused(gated, proposing, self.params, plan, lateral, self._trust(gated))
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.lane_change_games import play_games
+from trustmarl_cli.control.games_kernel import play_games_fused
 from trustmarl_cli.control.params import CAV_MAX_DECEL, EpisodeParams
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import (
@@ -71,7 +71,8 @@ class TrustSensitiveController:
         lateral = np.zeros(n, dtype=np.int8)
         self._keep_distance(state, trust, cav_index, accel, p.scan_range_m)
         self._yield_to_mergers(state, trust, cav_index, accel)
-        played = play_games(state, cav_index, self.params, accel, lateral, trust)  # typed by trust (Eq 19)
+        # typed by trust (Eq 19); = lane_change_games.play_games, batched for speed
+        played = play_games_fused(state, cav_index, self.params, accel, lateral, trust)
         return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
                        n_cooperative_games=played.n_cooperative)
 

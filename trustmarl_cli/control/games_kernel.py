@@ -1,0 +1,155 @@
+"""`lane_change_games.play_games` (find, solve, apply, count; Section 4.3), fused into one pass.
+
+Same equations, same results bit for bit (tests/test_games_kernel.py), far fewer
+numpy calls (docs/decisions/speed.md, 'The batched games'):
+
+- one neighbour query (`LaneIndex.neighbors_of`) for the egos' target lanes and every vehicle's
+  other mainline lane (a follower's escape, Table 1's 'change lane'), instead of two queries over
+  every vehicle in `find_lane_change_games` and a third in `apply_follower_responses`: a follower's
+  escape is read once and reused where it carries out 'change lane';
+- one IDM evaluation (Eqs 1-2, the nominal Table 2 driver) for all rows: the egos' and the escapes'
+  new followers (`keeps_gaps`, MOBIL's Eq 4) and each partner following its ego as a virtual
+  leader (`_gap_creation`); `keeps_gaps` of the egos once, where the reference computes it twice
+  when the lane-end fallback is on;
+- the trust look-ups T_ij and T_ji of all pairs in one `between` call, and all games of the step
+  in one `game.kernel.solve_lane_change_games_fused` call;
+- masks instead of subsets: a value computed for a row it does not apply to is discarded by the
+  same mask that discards it in the reference.
+
+The writes into `accel` and `lateral` keep the reference's order (the egos' commands, then the
+followers' lateral codes, 'accelerate' and the most cautious response), so a CAV that is both an
+ego and a partner ends up with the same command. `lane_change_games` keeps the per-step functions,
+the tested reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.control.lane_change_games import GameCounts
+from trustmarl_cli.control.params import EpisodeParams
+from trustmarl_cli.game import ACCELERATE, CHANGE_LANE, DECELERATE, EGO_CHANGE, KEEP, LaneChangeSituation
+from trustmarl_cli.game.kernel import solve_lane_change_games_fused
+from trustmarl_cli.traffic import idm, mobil
+from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE
+
+
+def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams, accel: np.ndarray,
+                     lateral: np.ndarray, trust=None, *, followers_respond: bool = True) -> GameCounts:
+    """`lane_change_games.play_games` in one pass: the same `accel`, `lateral` and counts, bit for bit."""
+    road, setup = state.road, params.game
+    n = road.x.size
+    lane, x, speed, length = road.lane, road.x, road.speed, road.length
+
+    # Egos (`find_lane_change_games`): mergers, ramp CAVs in the control zone upstream of the acceleration
+    # lane (mandatory, LEFT) and CAVs MOBIL wants to move (discretionary). On the acceleration lane,
+    # `lane_change_allowed(road, LEFT)` is x >= merge_start_x.
+    cav = np.zeros(n, dtype=bool)
+    cav[cav_index] = True
+    on_ramp = cav & (lane == ACCEL_LANE)
+    merging = on_ramp & (x >= road.merge_start_x)
+    approaching = on_ramp & (x >= road.merge_start_x - setup.control_zone_m) & (x < road.merge_start_x)
+    mandatory_all = merging | approaching
+    direction_all = np.where(mandatory_all, LEFT, np.where(cav, state.human.lateral, 0))
+    ego = np.flatnonzero(direction_all)
+    m = ego.size
+    if not m:
+        return GameCounts(0, 0)
+    direction, mandatory, can_change_now = direction_all[ego], mandatory_all[ego], ~approaching[ego]
+
+    # One query: rows 0..m-1 the egos in their target lanes, rows m..m+n-1 every vehicle in its other
+    # mainline lane (`_follower_escape`: left from the right lane, else right; off the mainline it is
+    # masked out below).
+    away = np.where(lane == RIGHT_LANE, LEFT, RIGHT)
+    found = road.index.neighbors_of(np.concatenate([ego, np.arange(n)]),
+                                    np.concatenate([lane[ego] + direction, lane + away]))
+    f = found.follower[:m]
+    near = (f >= 0) & (found.follower_gap[:m] <= setup.params.scan_range_m)  # a partner within d_s
+    follower = np.where(near, f, -1)
+    fs = np.maximum(follower, 0)
+    partner_cav = near & state.is_cav[fs]
+
+    # One IDM call (Eqs 1-2, nominal): each row's new follower behind it (`keeps_gaps`), then each partner
+    # behind its ego as a virtual leader (`_gap_creation`) [m/s^2].
+    new_follower = np.maximum(found.follower, 0)
+    virtual_gap = np.maximum(x[ego] - length[ego] - x[fs], idm.MIN_SPACING)  # [m]
+    rows = np.concatenate([ego, np.arange(n)])
+    predicted = idm.idm_acceleration(speed[np.concatenate([new_follower, fs])],
+                                     np.concatenate([found.follower_gap, virtual_gap]),
+                                     speed[np.concatenate([rows, ego])])
+    # `keeps_gaps`: s0 to the new leader and follower, and MOBIL's safety criterion for the new follower.
+    rear = (found.follower < 0) | ((found.follower_gap > idm.MIN_GAP) & mobil.is_safe(predicted[:m + n]))
+    keeps = rear & (found.leader_gap > idm.MIN_GAP)
+    keeps_ego = keeps[:m]
+    escape = keeps[m:] & ((lane == RIGHT_LANE) | (lane == LEFT_LANE))  # safe now, from a mainline lane
+    follower_can_change = escape[fs] & partner_cav
+
+    # The situation of every pair (`find_lane_change_games`).
+    own = state.human.own
+    leaders = np.concatenate([found.leader[:m], own.leader[ego]])
+    leader_v = np.where(leaders >= 0, speed[leaders], 0.0)  # `leader_speed` [m/s]
+    sit = LaneChangeSituation(
+        ego_speed_mps=speed[ego],
+        follower_speed_mps=np.where(near, speed[fs], speed[ego]),
+        rear_gap_m=np.where(near, found.follower_gap[:m], np.inf),
+        target_front_gap_m=found.leader_gap[:m],
+        target_leader_speed_mps=leader_v[:m],
+        current_front_gap_m=own.leader_gap[ego],
+        current_leader_speed_mps=leader_v[m:],
+        mandatory=mandatory,
+        distance_to_lane_end_m=np.where(mandatory, road.accel_lane_end_x - x[ego], np.inf),
+        follower_can_change=follower_can_change,
+    )
+
+    # `solve_games`: typed by trust (Eq 19) or, without it, by the partner alone (τ and T(0): Table 2).
+    tau, neutral = params.trust.tau, params.trust.initial_trust
+    if trust is None:
+        decision = solve_lane_change_games_fused(sit, np.ones(m), partner_cav, params=setup.params, tau=tau,
+                                                 type_trust=np.full(m, float(neutral)))
+    else:
+        t = trust.between(np.concatenate([ego, fs]), np.concatenate([fs, ego]))
+        decision = solve_lane_change_games_fused(sit, np.where(near, t[:m], neutral), partner_cav,
+                                                 np.where(partner_cav, t[m:], np.nan), params=setup.params,
+                                                 tau=tau)
+    out, response = decision.outcomes, decision.follower_response
+
+    # `apply_ego_decisions` with `change_is_safe`: the margins in the row of the follower's planned response
+    # (a human or a leaving follower: 'keep'), and `keeps_gaps`.
+    row = np.where(partner_cav & (response != CHANGE_LANE), response, KEEP)
+    safe = ~out.conflict[np.arange(m), row, EGO_CHANGE] & keeps_ego
+    go = decision.ego_changes & safe & can_change_now
+    fallback = np.zeros(m, dtype=bool)
+    if setup.lane_end_gap_acceptance:  # `at_lane_end`: within s0 of the lane end, the game refused
+        fallback = mandatory & can_change_now & (sit.distance_to_lane_end_m <= idm.MIN_GAP) & ~go & keeps_ego
+    lateral[ego] = np.where(go | fallback, direction, 0)
+    aims = decision.ego_changes & (go | ~can_change_now)
+    planned = np.maximum(np.where(aims, out.planned_change_mps2, out.planned_keep_mps2), -setup.max_decel_mps2)
+    cf_accel = state.human.car_following_accel
+    binding = (planned < cf_accel[ego]) & ~fallback
+    e = ego[binding]
+    accel[e] = np.fmin(accel[e], planned[binding])
+
+    # `apply_follower_responses`: CAV partners carry out their Table 1 row; several games: the most cautious.
+    if followers_respond and partner_cav.any():
+        f, response = follower[partner_cav], response[partner_cav]
+        cf = cf_accel[f]
+        # keep holds the speed (only suppresses acceleration); decelerate and change lane open the gap behind
+        # the ego (`_gap_creation`, at most the CAV braking limit, only where it binds); NaN: SUMO's IDM.
+        virtual = np.maximum(predicted[m + n:][partner_cav], -setup.max_decel_mps2)
+        slows = (response == DECELERATE) | (response == CHANGE_LANE)
+        want = np.where(response == KEEP, np.where(cf > 0.0, 0.0, np.nan),
+                        np.where(slows & (virtual < cf), virtual, np.nan))
+        moves = (response == CHANGE_LANE) & escape[f]
+        moves &= lateral[f] == 0
+        lateral[f[moves]] = away[f[moves]]
+        accel[f[response == ACCELERATE]] = np.nan  # SUMO's IDM, overriding any yielding of the base behaviour
+        cautious = ~np.isnan(want)
+        if cautious.any():
+            floor = np.full(n, np.inf)
+            np.minimum.at(floor, f[cautious], want[cautious])
+            hit = np.isfinite(floor)
+            accel[hit] = np.fmin(accel[hit], floor[hit])
+
+    # `game_counts`: only egos with a partner within the scan range play.
+    return GameCounts(int(near.sum()), int((decision.cooperative & near).sum()))
