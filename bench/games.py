@@ -53,7 +53,7 @@ class Call:
 
 def record_episode(method: str, penetration: float, density_vph: float, seed: int, duration_s: float,
                    network: str) -> list[Call]:
-    """Every `play_games` call of one episode; the trust memory is copied, as it changes after the step."""
+    """Every `play_games` call of one episode; the trust memory is copied (it changes after the step)."""
     from trustmarl_cli.episode.loop import run_episode
     from trustmarl_cli.spec import GeometrySpec, JobSpec, ScenarioSpec
 
@@ -65,8 +65,10 @@ def record_episode(method: str, penetration: float, density_vph: float, seed: in
     calls = []
 
     def recording(state, cav_index, params, accel, lateral, trust=None, **kwargs):
-        view = trust if trust is None else dataclasses.replace(trust, memory=copy.deepcopy(trust.memory))
         games = reference.find_lane_change_games(state, cav_index, params.game)
+        # a step without egos never reads the trust: its view is kept as is
+        view = trust if trust is None or games is None else dataclasses.replace(trust,
+                                                                                memory=copy.deepcopy(trust.memory))
         calls.append(Call(state, cav_index, params, accel.copy(), lateral.copy(), view,
                           0 if games is None else games.ego.size))
         return play_games_fused(state, cav_index, params, accel, lateral, trust, **kwargs)
@@ -172,6 +174,28 @@ def count_solve(fn, call: Call, games) -> tuple[int, int]:
         np.asarray = asarray
 
 
+def unchanged_pairs(calls: list[Call]) -> tuple[int, int, int, int]:
+    """(pairs, pairs whose solver inputs equal the last step's bit for bit, steps with games, steps whose every
+    pair is unchanged): the pairs "skip unchanged pairs" could skip. A pair is (ego slot, partner slot); its
+    inputs are the ten situation fields and T_ij, T_ji (the parameters are the episode's, fixed)."""
+    last, pairs, same, steps, same_steps = {}, 0, 0, 0, 0
+    for call in calls:
+        games = reference.find_lane_change_games(call.state, call.cav_index, call.params.game)
+        if games is None:
+            last = {}
+            continue
+        state, sit, f = call.state, games.situation, np.maximum(games.follower, 0)
+        trust = [np.zeros(f.size)] * 2 if call.trust is None else [call.trust.between(games.ego, f),
+                                                                     call.trust.between(f, games.ego)]
+        columns = [getattr(sit, field.name) for field in dataclasses.fields(sit)] + trust
+        now = {(int(state.slot[e]), int(state.slot[p]) if p >= 0 else -1): tuple(float(c[k]) for c in columns)
+               for k, (e, p) in enumerate(zip(games.ego, games.follower))}
+        hits = sum(last.get(key) == row for key, row in now.items())
+        pairs, same, steps, same_steps = pairs + len(now), same + hits, steps + 1, same_steps + (hits == len(now))
+        last = now
+    return pairs, same, steps, same_steps
+
+
 def report(method: str, penetration: float, calls: list[Call], repeat: int) -> None:
     with_games = [c for c in calls if c.n_egos]
     sizes = [c.state.road.x.size for c in calls]
@@ -207,6 +231,9 @@ def report(method: str, penetration: float, calls: list[Call], repeat: int) -> N
         compute, indexing = solve_ops[label]
         print(f"    {label:9s} {np.median(solve_times[label]):7.1f} µs/call  {compute + indexing:4d} numpy "
               f"operations/call ({compute} ufuncs and array functions, {indexing} indexing)")
+    pairs, same, steps, same_steps = unchanged_pairs(calls)
+    print(f"  pairs with the same inputs as at the last step: {same} of {pairs}; steps with every pair unchanged: "
+          f"{same_steps} of {steps}")
     print("  reference stages (µs/call with games): "
           + ", ".join(f"{name} {us:.1f}" for name, us in stage_us(with_games, repeat).items()))
 

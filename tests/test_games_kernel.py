@@ -15,7 +15,7 @@ from test_human_kernel import road_states
 from trustmarl_cli.control import game_theory, trust_sensitive
 from trustmarl_cli.control.base import TrafficState
 from trustmarl_cli.control.games_kernel import play_games_fused
-from trustmarl_cli.control.lane_change_games import find_lane_change_games, play_games
+from trustmarl_cli.control.lane_change_games import at_lane_end, find_lane_change_games, play_games, solve_games
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.game import GameParams, LaneChangeSituation, solve_lane_change_games, solve_without_trust
@@ -80,6 +80,9 @@ def situations(draw):
     return sit, column(*trust), partner_is_cav, trust_ji, params, tau, draw(st.sampled_from([0.5, 0.3, 0.0]))
 
 
+# speeds a few 1e-300 m/s apart make a margin's vertex -c1 / (2 c2) overflow to inf (clipped to H), in the
+# reference's `min_quadratic_on_horizon` as in the kernel, which calls it
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 @settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(situations())
 def test_fused_solver_equals_the_reference(case):
@@ -132,7 +135,8 @@ def game_steps(draw):
     return state, cav_index, episode, accel, trust, draw(st.booleans())
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # as in the solver's test
+@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(game_steps())
 def test_fused_play_games_equals_the_reference(step):
     state, cav_index, episode, accel, trust, followers_respond = step
@@ -153,6 +157,12 @@ def test_fused_play_games_equals_the_reference(step):
         partners = games.follower[games.follower >= 0]
         event(f"a partner in two games: {partners.size > np.unique(partners).size}")
         event(f"an ego that is a partner: {bool(np.isin(games.ego, partners).any())}")
+        decision = solve_games(state, games, episode, trust)
+        cav_partner = games.has_partner & state.is_cav[np.maximum(games.follower, 0)]
+        for response in np.unique(decision.follower_response[cav_partner]):
+            event(f"a CAV partner plays Table 1 row {response}")
+        event(f"lane-end fallback on, a merger at the lane end: "
+              f"{episode.game.lane_end_gap_acceptance and bool(at_lane_end(games).any())}")
 
 
 @pytest.mark.parametrize("method, penetration", [("game-theory", 100.0), ("trust-sensitive-hv", 70.0)])

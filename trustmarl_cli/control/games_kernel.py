@@ -62,8 +62,8 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
     # mainline lane (`_follower_escape`: left from the right lane, else right; off the mainline it is
     # masked out below).
     away = np.where(lane == RIGHT_LANE, LEFT, RIGHT)
-    found = road.index.neighbors_of(np.concatenate([ego, np.arange(n)]),
-                                    np.concatenate([lane[ego] + direction, lane + away]))
+    rows = np.concatenate([ego, np.arange(n)])
+    found = road.index.neighbors_of(rows, np.concatenate([lane[ego] + direction, lane + away]))
     f = found.follower[:m]
     near = (f >= 0) & (found.follower_gap[:m] <= setup.params.scan_range_m)  # a partner within d_s
     follower = np.where(near, f, -1)
@@ -74,7 +74,6 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
     # behind its ego as a virtual leader (`_gap_creation`) [m/s^2].
     new_follower = np.maximum(found.follower, 0)
     virtual_gap = np.maximum(x[ego] - length[ego] - x[fs], idm.MIN_SPACING)  # [m]
-    rows = np.concatenate([ego, np.arange(n)])
     predicted = idm.idm_acceleration(speed[np.concatenate([new_follower, fs])],
                                      np.concatenate([found.follower_gap, virtual_gap]),
                                      speed[np.concatenate([rows, ego])])
