@@ -206,7 +206,8 @@ def report(method: str, penetration: float, calls: list[Call], repeat: int) -> N
     play = (lambda c: _play(reference.play_games, c), lambda c: _play(play_games_fused, c))
     time_pair(calls[:5], play, 1)  # warm up
     times, equal = time_pair(calls, play, repeat)
-    games_only = {label: [t for t, c in zip(ts, np.repeat(calls, repeat)) if c.n_egos] for label, ts in times.items()}
+    repeated = [call for call in calls for _ in range(repeat)]  # the order time_pair ran them in
+    games_only = {label: [t for t, c in zip(ts, repeated) if c.n_egos] for label, ts in times.items()}
     sample = with_games[:: max(1, len(with_games) // 20)]
     ops = {label: np.median([count_play(fn, c) for c in sample], axis=0).astype(int)
            for label, fn in (("reference", reference.play_games), ("fused", play_games_fused))}
