@@ -16,7 +16,9 @@
 
 `play_games` is the one pipeline (find, solve, apply the ego's decision and the follower's
 response, count) that `game-theory`, `trust-sensitive-hv` and the learned methods' `LateralGate`
-run. Every parameter comes from the episode's `control.params.EpisodeParams`.
+run. Every parameter comes from the episode's `control.params.EpisodeParams`. They run the same pipeline in
+one pass, `control/games_kernel.py: play_games_fused` (bit for bit, docs/decisions/speed.md 'The batched
+games'); the functions here are the tested reference.
 """
 
 from __future__ import annotations

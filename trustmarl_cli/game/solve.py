@@ -6,6 +6,9 @@ pair (cheap, no branching per pair) and the type picks one answer per row.
 
 τ (Eq 19) and the neutral trust T(0) (Table 2) are arguments, never module constants: an episode
 passes its scenario's values (`control.params.EpisodeParams`).
+
+`game/kernel.py: solve_lane_change_games_fused` computes the same decisions in one pass (bit for bit); the
+episode runs it, these functions are the tested reference.
 """
 
 from __future__ import annotations
