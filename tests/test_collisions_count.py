@@ -145,9 +145,16 @@ def test_outcomes_end_a_crashed_agent_with_the_crash_reward():
     assert done.tolist() == [False, True, False, True]
 
 
-def test_a_forced_collision_ends_both_cavs_with_the_crash_reward():
+def test_a_forced_collision_ends_both_cavs_with_the_crash_reward(monkeypatch):
     """Two CAVs released from SUMO's safety checks (speedMode 0) and driven into each other: both leave
-    the simulation at the collision, and the next decision reports them done with the crash reward."""
+    the simulation at the collision, and the next decision reports them done with the crash reward.
+    The gate's realisable bound (at most IDM's acceleration) is lifted, as speedMode 0 lifts SUMO's."""
+    import trustmarl_cli.control.learned as learned
+
+    def unbounded(state, cav_index, params):
+        return np.full(cav_index.size, -np.inf), np.full(cav_index.size, np.inf)
+
+    monkeypatch.setattr(learned, "state_accel_bounds", unbounded)
     env = ArrayEnv(_env_job())
     decision = env.reset()
     vehicle = env.episode.session._sumo.vehicle

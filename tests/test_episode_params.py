@@ -2,8 +2,9 @@
 
 `EpisodeParams.for_scenario` is built once per episode and shared by the controller and the stepper;
 these tests follow τ (Eq 19) and T_ij(0) (Table 2) to where the solver uses them, in short real
-SUMO episodes: τ where `game_is_cooperative` types the game, the trust a human follower's type
-probabilities are inferred from where `style_probabilities` blends them (Section 4.3.3).
+SUMO episodes: τ where the game is typed (`game_is_cooperative`, or the batched solver the methods run,
+`solve_lane_change_games_fused`), the trust a human follower's type probabilities are inferred from where
+they are blended (`style_probabilities`, or inline in the batched solver; Section 4.3.3).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import pytest
 from test_episode import _job
 
 import trustmarl_cli.episode.loop as loop
+import trustmarl_cli.control.games_kernel as games_kernel
 import trustmarl_cli.game.solve as solve_module
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.spec import ScenarioSpec
@@ -36,6 +38,7 @@ def seen(monkeypatch):
     calls = {"tau": [], "style_trust": [], "shared": [], "observer_t0": []}
     real_cooperative, real_style = solve_module.game_is_cooperative, solve_module.style_probabilities
     real_drive = loop.drive
+    real_fused = games_kernel.solve_lane_change_games_fused
 
     def game_is_cooperative(*args, tau, **kwargs):
         calls["tau"].append(tau)
@@ -45,6 +48,15 @@ def seen(monkeypatch):
         calls["style_trust"].append(np.array(trust, dtype=float))
         return real_style(trust, params)
 
+    def solve_fused(sit, trust_ij, partner_is_cav, trust_ji=None, *, params, tau, type_trust=None):
+        # the batched solver every game method runs (docs/decisions/speed.md 'The batched games'): it types the
+        # game with τ and infers the human followers' (p, q) from `type_trust` (T_ij when None), inline
+        calls["tau"].append(tau)
+        human = ~np.asarray(partner_is_cav, dtype=bool)
+        typed_by = np.broadcast_to(np.asarray(trust_ij if type_trust is None else type_trust, dtype=float), human.shape)
+        calls["style_trust"].append(typed_by[human])
+        return real_fused(sit, trust_ij, partner_is_cav, trust_ji, params=params, tau=tau, type_trust=type_trust)
+
     def drive(stepper, controller):
         calls["shared"].append(stepper.params is controller.params)
         calls["observer_t0"].append(stepper.observer.memory.initial_trust)
@@ -52,6 +64,7 @@ def seen(monkeypatch):
 
     monkeypatch.setattr(solve_module, "game_is_cooperative", game_is_cooperative)
     monkeypatch.setattr(solve_module, "style_probabilities", style_probabilities)
+    monkeypatch.setattr(games_kernel, "solve_lane_change_games_fused", solve_fused)
     monkeypatch.setattr(loop, "drive", drive)
     return calls
 
