@@ -15,8 +15,8 @@ and the numpy operations per call.
     .venv/bin/python bench/games.py
     .venv/bin/python bench/games.py --density 900 --network paper --duration 300
 
-"numpy operations" are counted as in bench/human_model.py and bench/trust_kernel.py (whose counter this
-uses): ufunc calls (array operators included), array functions and indexing that reach numpy from Python.
+"numpy operations" are counted by bench/numpy_ops.py, as in bench/human_model.py and bench/trust_kernel.py:
+ufunc calls (array operators included), array functions and indexing that reach numpy from Python.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ import dataclasses
 import time
 
 import numpy as np
-from trust_kernel import NETWORKS, count_numpy_operations
+from numpy_ops import count_numpy_operations
+from trust_kernel import NETWORKS
 
 from trustmarl_cli.control import game_theory, trust_sensitive
 from trustmarl_cli.control import lane_change_games as reference

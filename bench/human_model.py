@@ -10,16 +10,13 @@ recorded at every decision step of a short real episode on the 1.5 km test netwo
     .venv/bin/python bench/human_model.py                  # synthetic states
     .venv/bin/python bench/human_model.py --episode        # also states of a real 600 s episode
 
-"numpy operations" counts what reaches numpy from Python: ufunc calls (array
-operators included), array functions (np.where, np.concatenate, ...) and
-indexing. Array methods without a ufunc (reshape, astype) and arrays made from
-scalars alone (np.full, np.arange) are not counted, for both functions alike.
+"numpy operations" are counted by bench/numpy_ops.py (ufunc calls, array
+functions and indexing that reach numpy from Python), for both functions alike.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numpy as np
@@ -35,6 +32,7 @@ from trustmarl_cli.traffic.human_driver import (
     human_decisions,
 )
 from trustmarl_cli.traffic.human_kernel import human_decisions_fused
+from numpy_ops import count_numpy_operations
 
 VEHICLE_LENGTH_M = 5.0  # [m], as sim/scenario.py
 FUNCTIONS = {"reference": human_decisions, "fused": human_decisions_fused}
@@ -118,57 +116,6 @@ def median_us(states, repeat: int) -> dict[str, float]:
                 fn(road, params)
                 times[name].append(time.perf_counter_ns() - start)
     return {name: float(np.median(t)) / 1e3 for name, t in times.items()}
-
-
-def count_numpy_operations(fn, road: RoadState, params: DriverParams) -> tuple[int, int]:
-    """Numpy operations one call of fn makes (module docstring: what is counted): (ufuncs and array
-    functions, indexing)."""
-    calls = [0, 0]
-
-    def plain(value):
-        if isinstance(value, Counted):
-            return value.view(np.ndarray)
-        if isinstance(value, (list, tuple)):
-            return type(value)(plain(v) for v in value)
-        return value
-
-    def counted(value):
-        if isinstance(value, np.ndarray) and not isinstance(value, Counted):
-            return value.view(Counted)
-        if isinstance(value, tuple):
-            return tuple(counted(v) for v in value)
-        return value
-
-    class Counted(np.ndarray):
-        def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
-            calls[0] += 1
-            kwargs = {k: plain(v) for k, v in kwargs.items()}
-            return counted(getattr(ufunc, method)(*plain(inputs), **kwargs))
-
-        def __array_function__(self, func, types, args, kwargs):
-            calls[0] += 1
-            return counted(func(*plain(args), **{k: plain(v) for k, v in kwargs.items()}))
-
-        def __getitem__(self, key):
-            calls[1] += 1
-            return counted(self.view(np.ndarray)[plain(key)])
-
-        def __setitem__(self, key, value):
-            calls[1] += 1
-            self.view(np.ndarray)[plain(key)] = plain(value)
-
-    def wrap(obj):
-        fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
-        return dataclasses.replace(obj, **{k: counted(v) for k, v in fields.items() if isinstance(v, np.ndarray)})
-
-    road = dataclasses.replace(wrap(road), index=wrap(road.index))
-    asarray = np.asarray
-    np.asarray = np.asanyarray  # keep the counting arrays through the functions' np.asarray
-    try:
-        fn(road, wrap(params))
-    finally:
-        np.asarray = asarray
-    return calls[0], calls[1]
 
 
 def report(label: str, states, repeat: int) -> None:

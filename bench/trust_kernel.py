@@ -15,9 +15,8 @@ checked equal bit for bit. Prints the median µs per call and the numpy operatio
     .venv/bin/python bench/trust_kernel.py --method trust-sensitive-hv --penetration 50 --density 1200
     .venv/bin/python bench/trust_kernel.py --network paper --duration 300   # 50-150 vehicles a step
 
-"numpy operations" are counted as in bench/human_model.py: ufunc calls (array operators included), array
-functions (np.where, np.concatenate, ...) and indexing that reach numpy from Python; array methods without
-a ufunc (reshape, astype, copy) and arrays made from scalars alone (np.full, np.arange) are not counted.
+"numpy operations" are counted by bench/numpy_ops.py: ufunc calls (array operators included), array
+functions and indexing that reach numpy from Python.
 """
 
 from __future__ import annotations
@@ -35,6 +34,7 @@ from trustmarl_cli.episode.trust_roles import role_evidence, update_by_role
 from trustmarl_cli.trust.rewards import step_rewards
 from trustmarl_cli.trust.rewards_kernel import step_rewards_fused
 from trustmarl_cli.trust.update import PairMemory
+from numpy_ops import count_numpy_operations
 
 PARTS = {
     "role evidence": (role_evidence, role_evidence_fused),
@@ -156,67 +156,6 @@ def median_us(name: str, calls, memory: PairMemory, repeat: int) -> tuple[dict[s
                 times[label].append(time.perf_counter_ns() - start)
             equal &= _same(out["fused"], out["reference"])
     return {label: float(np.median(t)) / 1e3 for label, t in times.items()}, equal
-
-
-def count_numpy_operations(fn, *args) -> tuple[int, int]:
-    """Numpy operations one call of fn makes (module docstring: what is counted): (ufuncs and array
-    functions, indexing). Arrays inside dataclasses and a PairMemory's table are counted too."""
-    calls = [0, 0]
-
-    def plain(value):
-        if isinstance(value, Counted):
-            return value.view(np.ndarray)
-        if isinstance(value, (list, tuple)):
-            return type(value)(plain(v) for v in value)
-        return value
-
-    def counted(value):
-        if isinstance(value, np.ndarray) and not isinstance(value, Counted):
-            return value.view(Counted)
-        if isinstance(value, tuple):
-            return tuple(counted(v) for v in value)
-        return value
-
-    class Counted(np.ndarray):
-        def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
-            calls[0] += 1
-            kwargs = {k: plain(v) for k, v in kwargs.items()}
-            return counted(getattr(ufunc, method)(*plain(inputs), **kwargs))
-
-        def __array_function__(self, func, types, args, kwargs):
-            calls[0] += 1
-            return counted(func(*plain(args), **{k: plain(v) for k, v in kwargs.items()}))
-
-        def __getitem__(self, key):
-            calls[1] += 1
-            return counted(self.view(np.ndarray)[plain(key)])
-
-        def __setitem__(self, key, value):
-            calls[1] += 1
-            self.view(np.ndarray)[plain(key)] = plain(value)
-
-    def wrap(obj):
-        if isinstance(obj, np.ndarray):
-            return counted(obj)
-        if isinstance(obj, PairMemory):
-            twin = copy.copy(obj)
-            twin._table = counted(obj._table.copy())
-            return twin
-        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-            fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
-            return dataclasses.replace(obj, **{k: wrap(v) for k, v in fields.items()
-                                               if isinstance(v, np.ndarray) or dataclasses.is_dataclass(v)
-                                               or isinstance(v, PairMemory)})
-        return obj
-
-    wrapped = [wrap(copy.deepcopy(a) if isinstance(a, PairMemory) else a) for a in args]
-    asarray = np.asarray
-    np.asarray = np.asanyarray  # keep the counting arrays through the functions' np.asarray
-    try:
-        fn(*wrapped)
-    finally:
-        np.asarray = asarray
-    return calls[0], calls[1]
 
 
 def report(name: str, calls, memory: PairMemory, repeat: int) -> None:

@@ -5,10 +5,10 @@ traffic states, and every table of two short SUMO episodes."""
 import dataclasses
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from same_tables import assert_same_tables
 from test_episode import _job
 from test_human_kernel import road_states
 
@@ -175,9 +175,4 @@ def test_episode_tables_are_the_same_with_the_reference_games(monkeypatch, metho
     monkeypatch.setattr(game_theory, "play_games_fused", play_games)
     monkeypatch.setattr(trust_sensitive, "play_games_fused", play_games)
     reference = run_episode(job)
-    assert fused.keys() == reference.keys()
-    for name in fused:
-        got, want = (tables[name].to_pandas() for tables in (fused, reference))
-        if name == "episodes":
-            got, want = got.drop(columns="wall_time_s"), want.drop(columns="wall_time_s")
-        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=name)
+    assert_same_tables(fused, reference)

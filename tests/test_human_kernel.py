@@ -2,10 +2,10 @@
 every table of two short SUMO episodes."""
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from same_tables import assert_same_tables
 from test_episode import _job
 
 from trustmarl_cli.episode import stepper
@@ -122,9 +122,4 @@ def test_episode_tables_are_the_same_with_the_reference_model(monkeypatch, metho
     fused = run_episode(job)
     monkeypatch.setattr(stepper, "human_decisions_fused", human_decisions)
     reference = run_episode(job)
-    assert fused.keys() == reference.keys()
-    for name in fused:
-        got, want = (tables[name].to_pandas() for tables in (fused, reference))
-        if name == "episodes":
-            got, want = got.drop(columns="wall_time_s"), want.drop(columns="wall_time_s")
-        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=name)
+    assert_same_tables(fused, reference)

@@ -4,10 +4,10 @@ Eq 17 update and the rewards of Eqs 7-13 on random states, and every table of th
 import copy
 
 import numpy as np
-import pandas as pd
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from same_tables import assert_same_tables
 from test_episode import _job
 from test_human_kernel import road_states
 
@@ -190,9 +190,4 @@ def test_episode_tables_are_the_same_with_the_references(monkeypatch, method, pe
     monkeypatch.setattr(trust_observer, "update_in_order", update_by_role)
     monkeypatch.setattr(stepper, "step_rewards_fused", step_rewards)
     reference = run_episode(job)
-    assert fused.keys() == reference.keys()
-    for name in fused:
-        got, want = (tables[name].to_pandas() for tables in (fused, reference))
-        if name == "episodes":
-            got, want = got.drop(columns="wall_time_s"), want.drop(columns="wall_time_s")
-        pd.testing.assert_frame_equal(got, want, check_exact=True, obj=name)
+    assert_same_tables(fused, reference)
