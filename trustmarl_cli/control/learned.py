@@ -10,8 +10,10 @@
 All four see the same observation layout (Eq 14) and act with the same hybrid action
 (Section 3.1.2); only the training paradigm differs, as in the paper. Coupling with the game
 (docs/decisions/learning.md): the policy proposes the lateral action; where a method has a game,
-a proposed change goes ahead only if the game approves it and its margins hold; without a game,
-only the margins (MOBIL's safety criterion and s0 front and rear) are checked. The mandatory merge
+a proposed change that `game-theory` would play for (the mandatory merge, the control zone, the
+direction MOBIL wants: `scenario.learned_game_egos`) goes ahead only if the game approves it and its
+margins hold; any other proposed change, and every one of a method without a game, is checked against
+the margins alone (MOBIL's safety criterion and s0 front and rear). The mandatory merge
 is always proposed for a CAV on the acceleration lane, so the policy's lateral choice there is
 only when, never whether. The policy decides acceleration and lane change together every
 `scenario.policy_decision_interval_s`, by default the human-model (game) step `decision_interval_s`
@@ -208,17 +210,37 @@ class LateralGate:
         plan = np.full(n, np.nan)  # the games' planned accelerations; NaN: no plan, the policy's runs
         n_games = n_coop = 0
         if self.method.uses_game:
-            proposing = cav_index[want[cav_index] != 0]
-            human = state.human
-            # The game's egos are the CAVs whose policy proposes a change (or must merge).
-            gated = replace(state, human=replace(human, lateral=want))
-            n_games, n_coop = play_games_fused(gated, proposing, self.params, plan, lateral, self._trust(gated))
+            in_game = self._plays_game(state, cav_index, want, merging)
+            egos, free = cav_index[in_game], cav_index[~in_game]
+            # Margins first: a CAV follower's game response (move away) then never overrides its own change.
+            lateral[free] = np.where(self._margins_hold(state, free, want[free]), want[free], 0)
+            gated = replace(state, human=replace(state.human, lateral=want))
+            n_games, n_coop = play_games_fused(gated, egos, self.params, plan, lateral, self._trust(gated))
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]
         self._hold_cap(slots, cap)
         return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
                        n_cooperative_games=n_coop, proposed_accel=accel, ramp=True)
+
+    def _plays_game(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
+                    merging: np.ndarray) -> np.ndarray:
+        """Per CAV (cav_index order), does its proposal go through a game or through the margins alone?
+
+        `scenario.learned_game_egos` 'game-theory' (default): the egos `game-theory` plays for
+        (lane_change_games.find_lane_change_games): the mandatory merge, a ramp CAV in the control zone before
+        the acceleration lane (its follower starts opening the gap), and a proposal in the direction MOBIL
+        (nominal) wants, `state.human.lateral`. 'every-proposal': every proposed change and the mandatory merge
+        (0.4.1, where repeated discretionary proposals held their followers' gap-creation caps and jammed the
+        corridor: docs/decisions/learning.md, 'Which proposals play a game').
+        """
+        road, proposal = state.road, want[cav_index]
+        if self.params.scenario.learned_game_egos == "every-proposal":
+            return proposal != 0
+        approaching = ((road.lane == ACCEL_LANE) & ~merging & (road.x >= road.merge_start_x - self.params.game.control_zone_m)
+                       & (road.x < road.merge_start_x))
+        mobil_agrees = (proposal != 0) & (proposal == state.human.lateral[cav_index])
+        return merging[cav_index] | approaching[cav_index] | mobil_agrees
 
     def _hold_cap(self, slots: np.ndarray, cap: np.ndarray) -> None:
         """Keep this game step's plans (finite entries) as the caps until the next game step."""

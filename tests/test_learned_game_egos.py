@@ -1,0 +1,86 @@
+"""Which proposed lane changes of a learned method with a game play one (`scenario.learned_game_egos`).
+
+Default 'game-theory': the egos `game-theory` plays for (the mandatory merge, the control zone, a proposal in
+the direction MOBIL wants); any other proposal is checked against the margins alone, as `marl`'s. At 0.4.1
+('every-proposal') each discretionary proposal far from the merge was a game whose CAV follower held a
+gap-creation cap for the step: at 2,400 veh/h the corridor jammed (docs/decisions/learning.md, 'Which
+proposals play a game').
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from trustmarl_cli.control.base import TrafficState
+from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate
+from trustmarl_cli.control.params import EpisodeParams
+from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE, DriverParams, RoadState, human_decisions
+
+MERGE_START, ACCEL_END = 1000.0, 1250.0  # [m]
+
+
+def _state(lanes, x, speed, mobil_lateral=None) -> TrafficState:
+    """Every vehicle a CAV with nominal driver parameters; `mobil_lateral` overrides MOBIL's wants."""
+    n = len(x)
+    road = RoadState.build(lanes, x, speed, [5.0] * n, merge_start_x=MERGE_START, accel_lane_end_x=ACCEL_END)
+    params = DriverParams(desired_speed=np.full(n, 30.0), time_headway=np.full(n, 1.5), max_accel=np.full(n, 1.0),
+                          politeness=np.full(n, 0.5), yield_from_m=np.full(n, np.nan),
+                          closes_gaps=np.zeros(n, dtype=bool))
+    human = human_decisions(road, params)
+    if mobil_lateral is not None:
+        human = dataclasses.replace(human, lateral=np.array(mobil_lateral, dtype=np.int8))
+    return TrafficState(time_s=0.0, road=road, params=params, human=human, is_cav=np.ones(n, dtype=bool),
+                        is_ramp=np.zeros(n, dtype=bool), has_merged=np.zeros(n, dtype=bool),
+                        slot=np.arange(n, dtype=np.int64))
+
+
+def _gate(rule: str, method: str = "marl-gt") -> LateralGate:
+    return LateralGate(LEARNED_METHODS[method], EpisodeParams.for_scenario(ScenarioSpec(learned_game_egos=rule)))
+
+
+# Far past the merge: an ego on the left lane proposing to move right, a CAV 12 m behind it in the right lane.
+FAR_LANES, FAR_X, FAR_SPEED = [LEFT_LANE, RIGHT_LANE], [3000.0, 2988.0], [25.0, 25.0]
+
+
+@pytest.mark.parametrize("method", ["marl-gt", "trust-marl"])
+def test_a_proposal_mobil_does_not_want_plays_no_game_by_default(method):
+    state = _state(FAR_LANES, FAR_X, FAR_SPEED, mobil_lateral=[0, 0])
+    gate = _gate("game-theory", method)
+    actions = gate.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    assert actions.n_games == 0
+    assert np.isnan(gate.cap_of(state.slot)).all()  # no plan holds on the follower, or on the ego
+    margins = _gate("game-theory", "marl").execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    np.testing.assert_array_equal(actions.lateral, margins.lateral)  # gated as marl's: the margins alone
+
+
+def test_every_proposal_plays_that_game():
+    state = _state(FAR_LANES, FAR_X, FAR_SPEED, mobil_lateral=[0, 0])
+    actions = _gate("every-proposal").execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    assert actions.n_games == 1
+
+
+def test_a_proposal_in_the_direction_mobil_wants_plays_a_game():
+    state = _state(FAR_LANES, FAR_X, FAR_SPEED, mobil_lateral=[RIGHT, 0])
+    assert _gate("game-theory").execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5])).n_games == 1
+    # ... but not when the policy keeps its lane: the policy decides whether, the game only gates
+    assert _gate("game-theory").execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games == 0
+
+
+@pytest.mark.parametrize("ego_x", [1100.0, 850.0])  # on the acceleration lane; in the control zone before it
+def test_the_merge_and_the_control_zone_play_a_game_whatever_the_policy_proposes(ego_x):
+    state = _state([ACCEL_LANE, RIGHT_LANE], [ego_x, ego_x - 12.0], [20.0, 20.0])
+    for rule in ("game-theory", "every-proposal"):
+        played = _gate(rule).execute(state, np.arange(2), np.array([LEFT, 0]), np.array([0.5, 0.5])).n_games
+        assert played == 1, rule
+    # in the control zone the game starts whether or not the policy proposes (its follower opens the gap early)
+    idle = _gate("game-theory").execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games
+    assert idle == 1
+
+
+def test_the_rule_is_a_spec_field_with_a_clear_error():
+    with pytest.raises(ValueError, match="learned_game_egos"):
+        ScenarioSpec(learned_game_egos="sometimes")
