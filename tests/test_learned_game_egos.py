@@ -13,6 +13,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_games_kernel import game_steps
 
 from trustmarl_cli.control.base import TrafficState
 from trustmarl_cli.control.learned import LEARNED_METHODS, LateralGate
@@ -84,3 +87,22 @@ def test_the_merge_and_the_control_zone_play_a_game_whatever_the_policy_proposes
 def test_the_rule_is_a_spec_field_with_a_clear_error():
     with pytest.raises(ValueError, match="learned_game_egos"):
         ScenarioSpec(learned_game_egos="sometimes")
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(game_steps(), st.data())
+def test_execute_applying_the_recommended_games_equals_playing_them_afresh(step, data):
+    """`execute` reuses `recommend`'s solved games on the same state; the result is the games played anew."""
+    state, cav_index, episode, _, _, _ = step
+    n = cav_index.size
+    proposed = np.array(data.draw(st.lists(st.sampled_from([-1, 0, 1]), min_size=n, max_size=n)), dtype=np.int8)
+    policy_accel = np.array(data.draw(st.lists(st.floats(-4.0, 1.0), min_size=n, max_size=n)))
+    for method in ("trust-marl", "marl-gt"):
+        reusing, afresh = LateralGate(LEARNED_METHODS[method], episode), LateralGate(LEARNED_METHODS[method], episode)
+        reusing.recommend(state, cav_index)
+        got = reusing.execute(state, cav_index, proposed, policy_accel)
+        want = afresh.execute(state, cav_index, proposed, policy_accel)
+        assert (got.n_games, got.n_cooperative_games) == (want.n_games, want.n_cooperative_games)
+        np.testing.assert_array_equal(got.lateral, want.lateral)
+        np.testing.assert_array_equal(got.accel, want.accel)  # NaN where NaN, bit for bit elsewhere
+        np.testing.assert_array_equal(reusing.cap_of(state.slot), afresh.cap_of(state.slot))

@@ -24,6 +24,8 @@ the tested reference.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from trustmarl_cli.control.base import TrafficState
@@ -35,9 +37,42 @@ from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE
 
 
+@dataclass(frozen=True)
+class SolvedGames:
+    """One step's games, found and solved (`solve_games_fused`): per ego (rows in `ego` order) what applying
+    them needs, so that a later call can apply the games of any subset of these egos (`apply_games_fused`)."""
+
+    ego: np.ndarray  # vehicle index of each ego, ascending
+    direction: np.ndarray  # LEFT or RIGHT
+    mandatory: np.ndarray  # bool
+    can_change_now: np.ndarray  # bool: False for a ramp CAV still upstream of the acceleration lane
+    follower: np.ndarray  # the partner within d_s, -1 for none
+    near: np.ndarray  # bool: a partner within d_s (the game is played)
+    partner_cav: np.ndarray  # bool: that partner is a CAV
+    keeps_ego: np.ndarray  # bool: `keeps_gaps` of the ego in its target lane
+    distance_to_lane_end_m: np.ndarray  # [m]; inf for a discretionary change
+    virtual_accel: np.ndarray  # IDM of each partner behind its ego as a virtual leader [m/s^2]
+    escape: np.ndarray  # per vehicle (all n): a change to its other mainline lane is safe now
+    away: np.ndarray  # per vehicle (all n): that lane's direction
+    decision: object  # game.GameDecision of the m games
+
+
 def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams, accel: np.ndarray,
                      lateral: np.ndarray, trust=None, *, followers_respond: bool = True) -> GameCounts:
     """`lane_change_games.play_games` in one pass: the same `accel`, `lateral` and counts, bit for bit."""
+    solved = solve_games_fused(state, cav_index, params, trust)
+    if solved is None:
+        return GameCounts(0, 0)
+    return apply_games_fused(state, solved, params, accel, lateral, followers_respond=followers_respond)
+
+
+def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams,
+                      trust=None) -> SolvedGames | None:
+    """Find and solve the step's games (`find_lane_change_games`, `solve_games`); None if there is no ego.
+
+    Each ego's game depends on the road and on that ego alone, so the games of a subset of these egos are
+    these games' rows (`apply_games_fused(egos=...)`; tests/test_games_kernel.py checks it).
+    """
     road, setup = state.road, params.game
     n = road.x.size
     lane, x, speed, length = road.lane, road.x, road.speed, road.length
@@ -55,7 +90,7 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
     ego = np.flatnonzero(direction_all)
     m = ego.size
     if not m:
-        return GameCounts(0, 0)
+        return None
     direction, mandatory, can_change_now = direction_all[ego], mandatory_all[ego], ~approaching[ego]
 
     # One query: rows 0..m-1 the egos in their target lanes, rows m..m+n-1 every vehicle in its other
@@ -111,6 +146,27 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
         decision = solve_lane_change_games_fused(sit, np.where(near, t[:m], neutral), partner_cav,
                                                  np.where(partner_cav, t[m:], np.nan), params=setup.params,
                                                  tau=tau)
+    return SolvedGames(ego=ego, direction=direction, mandatory=mandatory, can_change_now=can_change_now,
+                       follower=follower, near=near, partner_cav=partner_cav, keeps_ego=keeps_ego,
+                       distance_to_lane_end_m=sit.distance_to_lane_end_m, virtual_accel=predicted[m + n:],
+                       escape=escape, away=away, decision=decision)
+
+
+def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeParams, accel: np.ndarray,
+                      lateral: np.ndarray, *, followers_respond: bool = True,
+                      egos: np.ndarray | None = None) -> GameCounts:
+    """Apply solved games into `accel` and `lateral` (`apply_ego_decisions`, `apply_follower_responses`) and
+    count them (`game_counts`). `egos` (bool per solved ego): apply and count only those games, with the
+    result `play_games_fused` gives when those egos alone play (None: all)."""
+    setup = params.game
+    n = state.road.x.size
+    decision = solved.decision
+    ego, direction, mandatory, can_change_now = solved.ego, solved.direction, solved.mandatory, solved.can_change_now
+    follower, near, partner_cav, keeps_ego = solved.follower, solved.near, solved.partner_cav, solved.keeps_ego
+    escape, away = solved.escape, solved.away
+    m = ego.size
+    if egos is not None:
+        near, partner_cav = near & egos, partner_cav & egos
     out, response = decision.outcomes, decision.follower_response
 
     # `apply_ego_decisions` with `change_is_safe`: the margins in the row of the follower's planned response
@@ -120,12 +176,18 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
     go = decision.ego_changes & safe & can_change_now
     fallback = np.zeros(m, dtype=bool)
     if setup.lane_end_gap_acceptance:  # `at_lane_end`: within s0 of the lane end, the game refused
-        fallback = mandatory & can_change_now & (sit.distance_to_lane_end_m <= idm.MIN_GAP) & ~go & keeps_ego
-    lateral[ego] = np.where(go | fallback, direction, 0)
+        fallback = mandatory & can_change_now & (solved.distance_to_lane_end_m <= idm.MIN_GAP) & ~go & keeps_ego
+    codes = np.where(go | fallback, direction, 0)
+    if egos is None:
+        lateral[ego] = codes
+    else:
+        lateral[ego[egos]] = codes[egos]
     aims = decision.ego_changes & (go | ~can_change_now)
     planned = np.maximum(np.where(aims, out.planned_change_mps2, out.planned_keep_mps2), -setup.max_decel_mps2)
     cf_accel = state.human.car_following_accel
     binding = (planned < cf_accel[ego]) & ~fallback
+    if egos is not None:
+        binding &= egos
     e = ego[binding]
     accel[e] = np.fmin(accel[e], planned[binding])
 
@@ -135,7 +197,7 @@ def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episode
         cf = cf_accel[f]
         # keep holds the speed (only suppresses acceleration); decelerate and change lane open the gap behind
         # the ego (`_gap_creation`, at most the CAV braking limit, only where it binds); NaN: SUMO's IDM.
-        virtual = np.maximum(predicted[m + n:][partner_cav], -setup.max_decel_mps2)
+        virtual = np.maximum(solved.virtual_accel[partner_cav], -setup.max_decel_mps2)
         slows = (response == DECELERATE) | (response == CHANGE_LANE)
         want = np.where(response == KEEP, np.where(cf > 0.0, 0.0, np.nan),
                         np.where(slows & (virtual < cf), virtual, np.nan))

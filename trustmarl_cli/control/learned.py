@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
-from trustmarl_cli.control.games_kernel import play_games_fused
+from trustmarl_cli.control.games_kernel import apply_games_fused, play_games_fused, solve_games_fused
 from trustmarl_cli.control.lane_change_games import keeps_gaps
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
@@ -161,6 +161,9 @@ class LateralGate:
         # next game step (docs/decisions/learning.md, 'Game plans hold for their step').
         self._cap_slots = np.zeros(0, dtype=np.int64)
         self._cap = np.zeros(0)
+        # `recommend`'s solved games, (state, cav_index, SolvedGames or None), which `execute` applies to its egos
+        # on the same state instead of solving them again (a subset of the same games: `_plays_game`).
+        self._recommended: tuple | None = None
 
     def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
         """Per CAV, the lateral code the game approves now (-1, 0, +1): the observation's game input.
@@ -176,7 +179,10 @@ class LateralGate:
         lateral = np.zeros(state.road.x.size, dtype=np.int8)
         accel = np.full(state.road.x.size, np.nan)  # scratch: only the egos' lateral codes are read
         # = lane_change_games.play_games, batched for speed
-        play_games_fused(state, cav_index, self.params, accel, lateral, self._trust(state), followers_respond=False)
+        solved = solve_games_fused(state, cav_index, self.params, self._trust(state))
+        self._recommended = (state, cav_index, solved)
+        if solved is not None:
+            apply_games_fused(state, solved, self.params, accel, lateral, followers_respond=False)
         return lateral[cav_index].astype(float)
 
     def _trust(self, state: TrafficState):
@@ -214,14 +220,31 @@ class LateralGate:
             egos, free = cav_index[in_game], cav_index[~in_game]
             # Margins first: a CAV follower's game response (move away) then never overrides its own change.
             lateral[free] = np.where(self._margins_hold(state, free, want[free]), want[free], 0)
-            gated = replace(state, human=replace(state.human, lateral=want))
-            n_games, n_coop = play_games_fused(gated, egos, self.params, plan, lateral, self._trust(gated))
+            n_games, n_coop = self._play(state, cav_index, egos, want, plan, lateral)
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]
         self._hold_cap(slots, cap)
         return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
                        n_cooperative_games=n_coop, proposed_accel=accel, ramp=True)
+
+    def _play(self, state: TrafficState, cav_index: np.ndarray, egos: np.ndarray, want: np.ndarray,
+              plan: np.ndarray, lateral: np.ndarray) -> tuple[int, int]:
+        """The games of `egos` with their proposals `want`, into `plan` and `lateral`: (games, cooperative ones).
+
+        Under the 'game-theory' rule every ego is one of `recommend`'s on this same state, in the same direction
+        (the merge, or the change MOBIL wants), so its game is `recommend`'s, applied here (bit for bit the
+        games played afresh: tests/test_learned_game_egos.py); otherwise they are played with the proposals.
+        """
+        recommended, self._recommended = self._recommended, None
+        if (self.params.scenario.learned_game_egos == "game-theory" and recommended is not None
+                and recommended[0] is state and np.array_equal(recommended[1], cav_index)):
+            solved = recommended[2]
+            if solved is None:
+                return 0, 0
+            return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=np.isin(solved.ego, egos)))
+        gated = replace(state, human=replace(state.human, lateral=want))
+        return tuple(play_games_fused(gated, egos, self.params, plan, lateral, self._trust(gated)))
 
     def _plays_game(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
                     merging: np.ndarray) -> np.ndarray:
