@@ -1,10 +1,11 @@
-"""Which proposed lane changes of a learned method with a game play one (`scenario.learned_game_egos`).
+"""How a learned method with a game plays it (`scenario.learned_games`).
 
-Default 'game-theory': the egos `game-theory` plays for (the mandatory merge, the control zone, a proposal in
-the direction MOBIL wants); any other proposal is checked against the margins alone, as `marl`'s. At 0.4.1
-('every-proposal') each discretionary proposal far from the merge was a game whose CAV follower held a
-gap-creation cap for the step: at 2,400 veh/h the corridor jammed (docs/decisions/learning.md, 'Which
-proposals play a game').
+Default 'gate-every-proposal': every proposed change needs its game's approval, and the game's planned
+accelerations run only for the egos `game-theory` plays for (the mandatory merge, the control zone, a proposal
+in the direction MOBIL wants). 'game-theory-egos' (0.4.2): only those egos play, other proposals are gated by
+the margins alone. 'every-proposal' (0.4.1): every proposal plays with its plans; a discretionary proposal far
+from the merge was then a game whose CAV follower held a gap-creation cap for the step, and at 2,400 veh/h the
+corridor jammed (docs/decisions/learning.md, 'Which proposals play a game').
 """
 
 from __future__ import annotations
@@ -42,21 +43,39 @@ def _state(lanes, x, speed, mobil_lateral=None) -> TrafficState:
 
 
 def _gate(rule: str, method: str = "marl-gt") -> LateralGate:
-    return LateralGate(LEARNED_METHODS[method], EpisodeParams.for_scenario(ScenarioSpec(learned_game_egos=rule)))
+    return LateralGate(LEARNED_METHODS[method], EpisodeParams.for_scenario(ScenarioSpec(learned_games=rule)))
 
 
 # Far past the merge: an ego on the left lane proposing to move right, a CAV 12 m behind it in the right lane.
 FAR_LANES, FAR_X, FAR_SPEED = [LEFT_LANE, RIGHT_LANE], [3000.0, 2988.0], [25.0, 25.0]
 
 
+# A follower close behind: a game asks it to open the gap (decelerate), so a plan caps it where plans run.
+CLOSE_X, CLOSE_SPEED = [3000.0, 2992.0], [25.0, 28.0]
+
+
 @pytest.mark.parametrize("method", ["marl-gt", "trust-marl"])
-def test_a_proposal_mobil_does_not_want_plays_no_game_by_default(method):
+def test_a_proposal_mobil_does_not_want_is_gated_by_a_game_whose_plan_does_not_run(method):
+    state = _state(FAR_LANES, CLOSE_X, CLOSE_SPEED, mobil_lateral=[0, 0])
+    every = _gate("every-proposal", method)
+    planned = every.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    assert planned.n_games == 1 and np.isfinite(every.cap_of(state.slot)).any()  # 0.4.1: the plan caps
+    gate = _gate("gate-every-proposal", method)
+    gated = gate.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    assert gated.n_games == 1
+    assert np.isnan(gate.cap_of(state.slot)).all()  # no plan holds on the follower, or on the ego
+    np.testing.assert_array_equal(gated.lateral, planned.lateral)  # the same game decides the change
+
+
+@pytest.mark.parametrize("method", ["marl-gt", "trust-marl"])
+def test_under_game_theory_egos_that_proposal_plays_no_game(method):
     state = _state(FAR_LANES, FAR_X, FAR_SPEED, mobil_lateral=[0, 0])
-    gate = _gate("game-theory", method)
+    gate = _gate("game-theory-egos", method)
     actions = gate.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
     assert actions.n_games == 0
-    assert np.isnan(gate.cap_of(state.slot)).all()  # no plan holds on the follower, or on the ego
-    margins = _gate("game-theory", "marl").execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    assert np.isnan(gate.cap_of(state.slot)).all()
+    margins = _gate("game-theory-egos", "marl").execute(state, np.arange(2), np.array([RIGHT, 0]),
+                                                          np.array([0.5, 0.5]))
     np.testing.assert_array_equal(actions.lateral, margins.lateral)  # gated as marl's: the margins alone
 
 
@@ -66,34 +85,41 @@ def test_every_proposal_plays_that_game():
     assert actions.n_games == 1
 
 
-def test_a_proposal_in_the_direction_mobil_wants_plays_a_game():
-    state = _state(FAR_LANES, FAR_X, FAR_SPEED, mobil_lateral=[RIGHT, 0])
-    assert _gate("game-theory").execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5])).n_games == 1
+@pytest.mark.parametrize("rule", ["gate-every-proposal", "game-theory-egos"])
+def test_a_proposal_in_the_direction_mobil_wants_plays_a_game_with_its_plan(rule):
+    state = _state(FAR_LANES, CLOSE_X, CLOSE_SPEED, mobil_lateral=[RIGHT, 0])
+    gate, every = _gate(rule), _gate("every-proposal")
+    assert gate.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5])).n_games == 1
+    every.execute(state, np.arange(2), np.array([RIGHT, 0]), np.array([0.5, 0.5]))
+    np.testing.assert_array_equal(gate.cap_of(state.slot), every.cap_of(state.slot))  # the plan runs
     # ... but not when the policy keeps its lane: the policy decides whether, the game only gates
-    assert _gate("game-theory").execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games == 0
+    assert _gate(rule).execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games == 0
 
 
 @pytest.mark.parametrize("ego_x", [1100.0, 850.0])  # on the acceleration lane; in the control zone before it
 def test_the_merge_and_the_control_zone_play_a_game_whatever_the_policy_proposes(ego_x):
     state = _state([ACCEL_LANE, RIGHT_LANE], [ego_x, ego_x - 12.0], [20.0, 20.0])
-    for rule in ("game-theory", "every-proposal"):
+    for rule in ("gate-every-proposal", "game-theory-egos", "every-proposal"):
         played = _gate(rule).execute(state, np.arange(2), np.array([LEFT, 0]), np.array([0.5, 0.5])).n_games
         assert played == 1, rule
     # in the control zone the game starts whether or not the policy proposes (its follower opens the gap early)
-    idle = _gate("game-theory").execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games
+    idle = _gate("gate-every-proposal").execute(state, np.arange(2), np.array([0, 0]), np.array([0.5, 0.5])).n_games
     assert idle == 1
 
 
 def test_the_rule_is_a_spec_field_with_a_clear_error():
-    with pytest.raises(ValueError, match="learned_game_egos"):
-        ScenarioSpec(learned_game_egos="sometimes")
+    with pytest.raises(ValueError, match="learned_games"):
+        ScenarioSpec(learned_games="sometimes")
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # as in the solver's test
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(game_steps(), st.data())
 def test_execute_applying_the_recommended_games_equals_playing_them_afresh(step, data):
-    """`execute` reuses `recommend`'s solved games on the same state; the result is the games played anew."""
+    """Under 'game-theory-egos' `execute` reuses `recommend`'s solved games on the same state; the result is the
+    games played anew."""
     state, cav_index, episode, _, _, _ = step
+    episode = EpisodeParams.for_scenario(episode.scenario.model_copy(update={"learned_games": "game-theory-egos"}))
     n = cav_index.size
     proposed = np.array(data.draw(st.lists(st.sampled_from([-1, 0, 1]), min_size=n, max_size=n)), dtype=np.int8)
     policy_accel = np.array(data.draw(st.lists(st.floats(-4.0, 1.0), min_size=n, max_size=n)))

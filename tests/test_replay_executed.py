@@ -31,9 +31,9 @@ from trustmarl_cli.train.curriculum import run_training_episode
 from trustmarl_cli.train.env import ArrayEnv, pre_squash
 
 
-def _tiny_job(method="trust-marl", interval=0.1, game_egos="game-theory"):
+def _tiny_job(method="trust-marl", interval=0.1, game_egos="gate-every-proposal"):
     return _job(method=method, penetration=70.0, density=1200, warmup_s=30, duration_s=40, max_drain_s=0,
-                policy_decision_interval_s=interval, learned_game_egos=game_egos)
+                policy_decision_interval_s=interval, learned_games=game_egos)
 
 
 class RecordingEnv(ArrayEnv):

@@ -154,10 +154,12 @@ def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episod
 
 def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeParams, accel: np.ndarray,
                       lateral: np.ndarray, *, followers_respond: bool = True,
-                      egos: np.ndarray | None = None) -> GameCounts:
+                      egos: np.ndarray | None = None, plans: np.ndarray | None = None) -> GameCounts:
     """Apply solved games into `accel` and `lateral` (`apply_ego_decisions`, `apply_follower_responses`) and
     count them (`game_counts`). `egos` (bool per solved ego): apply and count only those games, with the
-    result `play_games_fused` gives when those egos alone play (None: all)."""
+    result `play_games_fused` gives when those egos alone play (None: all). `plans` (bool per solved ego):
+    only those games send their planned accelerations, the ego's and its CAV follower's response; the
+    others only decide the ego's lane change (None: all; the learned gate, control/learned.py)."""
     setup = params.game
     n = state.road.x.size
     decision = solved.decision
@@ -167,6 +169,7 @@ def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeP
     m = ego.size
     if egos is not None:
         near, partner_cav = near & egos, partner_cav & egos
+    responding = partner_cav if plans is None else partner_cav & plans
     out, response = decision.outcomes, decision.follower_response
 
     # `apply_ego_decisions` with `change_is_safe`: the margins in the row of the follower's planned response
@@ -188,16 +191,18 @@ def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeP
     binding = (planned < cf_accel[ego]) & ~fallback
     if egos is not None:
         binding &= egos
+    if plans is not None:
+        binding &= plans
     e = ego[binding]
     accel[e] = np.fmin(accel[e], planned[binding])
 
     # `apply_follower_responses`: CAV partners carry out their Table 1 row; several games: the most cautious.
-    if followers_respond and partner_cav.any():
-        f, response = follower[partner_cav], response[partner_cav]
+    if followers_respond and responding.any():
+        f, response = follower[responding], response[responding]
         cf = cf_accel[f]
         # keep holds the speed (only suppresses acceleration); decelerate and change lane open the gap behind
         # the ego (`_gap_creation`, at most the CAV braking limit, only where it binds); NaN: SUMO's IDM.
-        virtual = np.maximum(solved.virtual_accel[partner_cav], -setup.max_decel_mps2)
+        virtual = np.maximum(solved.virtual_accel[responding], -setup.max_decel_mps2)
         slows = (response == DECELERATE) | (response == CHANGE_LANE)
         want = np.where(response == KEEP, np.where(cf > 0.0, 0.0, np.nan),
                         np.where(slows & (virtual < cf), virtual, np.nan))

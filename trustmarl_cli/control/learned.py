@@ -10,10 +10,10 @@
 All four see the same observation layout (Eq 14) and act with the same hybrid action
 (Section 3.1.2); only the training paradigm differs, as in the paper. Coupling with the game
 (docs/decisions/learning.md): the policy proposes the lateral action; where a method has a game,
-a proposed change that `game-theory` would play for (the mandatory merge, the control zone, the
-direction MOBIL wants: `scenario.learned_game_egos`) goes ahead only if the game approves it and its
-margins hold; any other proposed change, and every one of a method without a game, is checked against
-the margins alone (MOBIL's safety criterion and s0 front and rear). The mandatory merge
+every proposed change goes ahead only if the game approves it and its margins hold, and the game's
+planned accelerations run only where `game-theory` would play one (the mandatory merge, the control zone,
+the direction MOBIL wants: `scenario.learned_games`); every change of a method without a game is checked
+against the margins alone (MOBIL's safety criterion and s0 front and rear). The mandatory merge
 is always proposed for a CAV on the acceleration lane, so the policy's lateral choice there is
 only when, never whether. The policy decides acceleration and lane change together every
 `scenario.policy_decision_interval_s`, by default the human-model (game) step `decision_interval_s`
@@ -162,7 +162,7 @@ class LateralGate:
         self._cap_slots = np.zeros(0, dtype=np.int64)
         self._cap = np.zeros(0)
         # `recommend`'s solved games, (state, cav_index, SolvedGames or None), which `execute` applies to its egos
-        # on the same state instead of solving them again (a subset of the same games: `_plays_game`).
+        # on the same state instead of solving them again (under 'game-theory-egos' a subset of the same games: `_games_of`).
         self._recommended: tuple | None = None
 
     def recommend(self, state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
@@ -216,11 +216,11 @@ class LateralGate:
         plan = np.full(n, np.nan)  # the games' planned accelerations; NaN: no plan, the policy's runs
         n_games = n_coop = 0
         if self.method.uses_game:
-            in_game = self._plays_game(state, cav_index, want, merging)
+            in_game, with_plans = self._games_of(state, cav_index, want, merging)
             egos, free = cav_index[in_game], cav_index[~in_game]
             # Margins first: a CAV follower's game response (move away) then never overrides its own change.
             lateral[free] = np.where(self._margins_hold(state, free, want[free]), want[free], 0)
-            n_games, n_coop = self._play(state, cav_index, egos, want, plan, lateral)
+            n_games, n_coop = self._play(state, cav_index, egos, cav_index[with_plans], want, plan, lateral)
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]
@@ -228,42 +228,54 @@ class LateralGate:
         return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
                        n_cooperative_games=n_coop, proposed_accel=accel, ramp=True)
 
-    def _play(self, state: TrafficState, cav_index: np.ndarray, egos: np.ndarray, want: np.ndarray,
-              plan: np.ndarray, lateral: np.ndarray) -> tuple[int, int]:
+    def _play(self, state: TrafficState, cav_index: np.ndarray, egos: np.ndarray, planners: np.ndarray,
+              want: np.ndarray, plan: np.ndarray, lateral: np.ndarray) -> tuple[int, int]:
         """The games of `egos` with their proposals `want`, into `plan` and `lateral`: (games, cooperative ones).
+        Only the games of `planners` (a subset of `egos`) send their planned accelerations (the ego's plan and
+        its CAV follower's response); the others only approve or refuse the change.
 
-        Under the 'game-theory' rule every ego is one of `recommend`'s on this same state, in the same direction
+        Under 'game-theory-egos' every ego is one of `recommend`'s on this same state, in the same direction
         (the merge, or the change MOBIL wants), so its game is `recommend`'s, applied here (bit for bit the
         games played afresh: tests/test_learned_game_egos.py); otherwise they are played with the proposals.
         """
         recommended, self._recommended = self._recommended, None
-        if (self.params.scenario.learned_game_egos == "game-theory" and recommended is not None
+        if (self.params.scenario.learned_games == "game-theory-egos" and recommended is not None
                 and recommended[0] is state and np.array_equal(recommended[1], cav_index)):
             solved = recommended[2]
-            if solved is None:
-                return 0, 0
-            return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=np.isin(solved.ego, egos)))
-        gated = replace(state, human=replace(state.human, lateral=want))
-        return tuple(play_games_fused(gated, egos, self.params, plan, lateral, self._trust(gated)))
+        else:
+            solved = solve_games_fused(replace(state, human=replace(state.human, lateral=want)), egos, self.params,
+                                       self._trust(state))
+        if solved is None:
+            return 0, 0
+        return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=np.isin(solved.ego, egos),
+                                       plans=np.isin(solved.ego, planners)))
 
-    def _plays_game(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
-                    merging: np.ndarray) -> np.ndarray:
-        """Per CAV (cav_index order), does its proposal go through a game or through the margins alone?
+    def _games_of(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
+                  merging: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per CAV (cav_index order): does a game gate its lane change, and does that game's plan run?
 
-        `scenario.learned_game_egos` 'game-theory' (default): the egos `game-theory` plays for
-        (lane_change_games.find_lane_change_games): the mandatory merge, a ramp CAV in the control zone before
-        the acceleration lane (its follower starts opening the gap), and a proposal in the direction MOBIL
-        (nominal) wants, `state.human.lateral`. 'every-proposal': every proposed change and the mandatory merge
-        (0.4.1, where repeated discretionary proposals held their followers' gap-creation caps and jammed the
-        corridor: docs/decisions/learning.md, 'Which proposals play a game').
+        `game-theory`'s egos (lane_change_games.find_lane_change_games) are the mandatory merge, a ramp CAV in the
+        control zone before the acceleration lane (its follower starts opening the gap), and a proposal in the
+        direction MOBIL (nominal) wants, `state.human.lateral`. `scenario.learned_games`
+        (docs/decisions/learning.md, 'Which proposals play a game'):
+
+        - 'gate-every-proposal' (default, 0.4.3): every proposed change and every `game-theory` ego plays; the
+          planned accelerations (the ego's plan, its CAV follower's gap creation) run for `game-theory`'s egos only.
+        - 'game-theory-egos' (0.4.2): `game-theory`'s egos play, with their plans; any other proposal is gated
+          by the margins alone, as `marl`'s.
+        - 'every-proposal' (0.4.1): every proposed change and the merge play, with their plans.
         """
         road, proposal = state.road, want[cav_index]
-        if self.params.scenario.learned_game_egos == "every-proposal":
-            return proposal != 0
+        rule = self.params.scenario.learned_games
+        if rule == "every-proposal":
+            return proposal != 0, proposal != 0
         approaching = ((road.lane == ACCEL_LANE) & ~merging & (road.x >= road.merge_start_x - self.params.game.control_zone_m)
                        & (road.x < road.merge_start_x))
         mobil_agrees = (proposal != 0) & (proposal == state.human.lateral[cav_index])
-        return merging[cav_index] | approaching[cav_index] | mobil_agrees
+        game_theory_egos = merging[cav_index] | approaching[cav_index] | mobil_agrees
+        if rule == "game-theory-egos":
+            return game_theory_egos, game_theory_egos
+        return game_theory_egos | (proposal != 0), game_theory_egos
 
     def _hold_cap(self, slots: np.ndarray, cap: np.ndarray) -> None:
         """Keep this game step's plans (finite entries) as the caps until the next game step."""

@@ -326,12 +326,14 @@ class ScenarioSpec(_Frozen):
         "waits for a game-approved gap (docs/decisions/trust_game.md, section 10)",
     )
     trust: TrustSpec = Field(default_factory=TrustSpec)
-    learned_game_egos: Literal["game-theory", "every-proposal"] = Field(
-        "game-theory", description="which lane changes a learned method with a game (trust-marl, marl-gt) plays "
-        "a game for. game-theory: the egos game-theory plays for (the mandatory merge, ramp CAVs in the control "
-        "zone, a proposal in the direction MOBIL wants), any other proposed change gated by the margins alone as "
-        "marl's; every-proposal: every proposed change (0.4.1). docs/decisions/learning.md, 'Which proposals "
-        "play a game'",
+    learned_games: Literal["gate-every-proposal", "game-theory-egos", "every-proposal"] = Field(
+        "gate-every-proposal", description="how a learned method with a game (trust-marl, marl-gt) plays it. "
+        "gate-every-proposal: every proposed change needs its game's approval, and the game's planned "
+        "accelerations (the ego's, its CAV follower's gap creation) run only for the egos game-theory plays for "
+        "(the merge, ramp CAVs in the control zone, a proposal in the direction MOBIL wants); game-theory-egos: "
+        "only those egos play, any other proposal is gated by the margins alone as marl's (0.4.2); "
+        "every-proposal: every proposal plays, with its plans (0.4.1). docs/decisions/learning.md, 'Which "
+        "proposals play a game'",
     )
     policy_decision_interval_s: float = Field(
         1.0, gt=0.0, le=5.0,
