@@ -18,7 +18,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from trustmarl_cli.plan.cost import estimate_cpu_s
-from trustmarl_cli.spec.models import JobSpec
+from trustmarl_cli.spec.models import JobSpec, ScenarioSpec
 
 
 def cells(experiment: Path) -> dict[tuple[str, float, float], tuple[list[float], list[float]]]:
@@ -29,7 +29,10 @@ def cells(experiment: Path) -> dict[tuple[str, float, float], tuple[list[float],
         walls.update(zip(table["job_id"], table["wall_time_s"]))
     out: dict[tuple[str, float, float], tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
     for path in sorted((experiment / "_jobs").glob("*.json")):
-        job = JobSpec.model_validate(json.loads(path.read_text()))
+        spec = json.loads(path.read_text())
+        # a job written by another version may carry scenario fields this one lacks; they do not enter the cost
+        spec["scenario"] = {k: v for k, v in spec["scenario"].items() if k in ScenarioSpec.model_fields}
+        job = JobSpec.model_validate(spec)
         job_id = path.stem  # the id it ran under (a newer spec field would change `job.job_id`)
         if job_id in walls:
             measured, estimated = out[(job.method, job.penetration, job.density)]
