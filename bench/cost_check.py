@@ -18,6 +18,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from trustmarl_cli.plan.cost import estimate_cpu_s
+from trustmarl_cli.run.store import JOBS_DIR
 from trustmarl_cli.spec.models import JobSpec, ScenarioSpec
 
 
@@ -28,7 +29,7 @@ def cells(experiment: Path) -> dict[tuple[str, float, float], tuple[list[float],
         table = pq.read_table(path, columns=["job_id", "wall_time_s"]).to_pydict()
         walls.update(zip(table["job_id"], table["wall_time_s"]))
     out: dict[tuple[str, float, float], tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
-    for path in sorted((experiment / "_jobs").glob("*.json")):
+    for path in sorted((experiment / JOBS_DIR).glob("*.json")):
         spec = json.loads(path.read_text())
         # a job written by another version may carry scenario fields this one lacks; they do not enter the cost
         spec["scenario"] = {k: v for k, v in spec["scenario"].items() if k in ScenarioSpec.model_fields}

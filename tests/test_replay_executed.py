@@ -31,9 +31,9 @@ from trustmarl_cli.train.curriculum import run_training_episode
 from trustmarl_cli.train.env import ArrayEnv, pre_squash
 
 
-def _tiny_job(method="trust-marl", interval=0.1, game_egos="gate-every-proposal"):
+def _tiny_job(method="trust-marl", interval=0.1, learned_games="gate-every-proposal"):
     return _job(method=method, penetration=70.0, density=1200, warmup_s=30, duration_s=40, max_drain_s=0,
-                policy_decision_interval_s=interval, learned_games=game_egos)
+                policy_decision_interval_s=interval, learned_games=learned_games)
 
 
 class RecordingEnv(ArrayEnv):
@@ -125,7 +125,7 @@ class SpyingSession:
 
 def test_a_game_cap_holds_at_every_policy_step_until_the_next_game_step():
     # every proposal a game (not only the ones MOBIL shares), so that many plans bind
-    env = ArrayEnv(_tiny_job(interval=0.1, game_egos="every-proposal"))
+    env = ArrayEnv(_tiny_job(interval=0.1, learned_games="every-proposal"))
     decision = env.reset()
     stepper = env.episode.stepper
     spy = SpyingSession(env.episode.session, lambda: stepper)

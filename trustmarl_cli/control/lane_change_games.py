@@ -55,6 +55,7 @@ from trustmarl_cli.traffic.neighbors import LaneNeighbors
 
 __all__ = [
     "CAV_MAX_DECEL", "CONTROL_ZONE_M", "GameCounts", "GameSetup", "LaneChangeGames", "apply_ego_decisions",
+    "approaching_merge",
     "apply_follower_responses", "at_lane_end", "change_is_safe", "find_lane_change_games", "game_counts",
     "keeps_gaps", "play_games", "solve_games",
 ]
@@ -97,14 +98,19 @@ def _follower_escape(road, follower: np.ndarray, is_cav_follower: np.ndarray) ->
     return away, safe & on_mainline & is_cav_follower
 
 
+def approaching_merge(road, control_zone_m: float) -> np.ndarray:
+    """Vehicles on the ramp within `control_zone_m` [m] before the acceleration lane: mandatory egos that may not
+    change yet (from the merge start on they are merging, `lane_change_allowed(road, LEFT)`)."""
+    return (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x - control_zone_m) & (road.x < road.merge_start_x)
+
+
 def find_lane_change_games(state: TrafficState, cav_index: np.ndarray, setup: GameSetup) -> LaneChangeGames | None:
     """Egos and their target-lane followers (see the module docstring); None if no ego."""
     road, n = state.road, state.road.x.size
     cav = np.zeros(n, dtype=bool)
     cav[cav_index] = True
     merging = cav & (road.lane == ACCEL_LANE) & lane_change_allowed(road, LEFT)
-    approaching = cav & (road.lane == ACCEL_LANE) & ~merging & (road.x >= road.merge_start_x - setup.control_zone_m) & (
-        road.x < road.merge_start_x)
+    approaching = cav & approaching_merge(road, setup.control_zone_m)
     direction = np.where(merging | approaching, LEFT, np.where(cav, state.human.lateral, 0)).astype(np.int64)
     ego = np.flatnonzero(direction != 0)
     if not ego.size:

@@ -40,7 +40,7 @@ import numpy as np
 
 from trustmarl_cli.control.base import Actions, TrafficState
 from trustmarl_cli.control.games_kernel import apply_games_fused, play_games_fused, solve_games_fused
-from trustmarl_cli.control.lane_change_games import keeps_gaps
+from trustmarl_cli.control.lane_change_games import approaching_merge, keeps_gaps
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.spec import ScenarioSpec
@@ -269,8 +269,7 @@ class LateralGate:
         rule = self.params.scenario.learned_games
         if rule == "every-proposal":
             return proposal != 0, proposal != 0
-        approaching = ((road.lane == ACCEL_LANE) & ~merging & (road.x >= road.merge_start_x - self.params.game.control_zone_m)
-                       & (road.x < road.merge_start_x))
+        approaching = approaching_merge(road, self.params.game.control_zone_m)
         mobil_agrees = (proposal != 0) & (proposal == state.human.lateral[cav_index])
         game_theory_egos = merging[cav_index] | approaching[cav_index] | mobil_agrees
         if rule == "game-theory-egos":
