@@ -88,7 +88,7 @@ def traffic_seconds(job, level: str) -> float:
 
 def main() -> None:
     parser = episode_parser(__doc__.splitlines()[0], method="human", penetration=70.0)
-    parser.add_argument("--repeat", type=int, default=2)
+    parser.set_defaults(repeat=2)  # seven runs a repeat: two keep the whole benchmark under 20 minutes
     args = parser.parse_args()
     job = job_from(args)
     build_network(job.scenario.geometry)

@@ -32,7 +32,7 @@ import numpy as np
 from trustmarl_cli.control.base import Actions, TrafficState
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
-from trustmarl_cli.metrics.recorder import VehicleRecorder
+from trustmarl_cli.metrics.recorder import VehicleRecorder, held_accelerations  # noqa: F401 (re-exported)
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
 from trustmarl_cli.metrics.shield import ShieldCounts
 from trustmarl_cli.metrics.timespace import TimespaceRecorder
@@ -42,7 +42,7 @@ from trustmarl_cli.episode.trust_observer import TrustObserver
 from trustmarl_cli.episode.fleet import Fleet
 from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
-from trustmarl_cli.sim.session import INVALID_READING, SumoSession
+from trustmarl_cli.sim.session import SumoSession
 from trustmarl_cli.spec import ScenarioSpec
 from trustmarl_cli.traffic.human_driver import RoadState
 from trustmarl_cli.traffic.human_kernel import human_decisions_fused
@@ -94,17 +94,6 @@ class EpisodeClock:
             scenario.end_of_collection_s + scenario.max_drain_s, scenario.decision_every_steps,
             scenario.sim_time_budget_s, None if wall_budget_s is None else time.monotonic() + wall_budget_s,
         )
-
-
-def held_accelerations(accel: np.ndarray, last: np.ndarray) -> np.ndarray:
-    """SUMO's readings with each missing one (INVALID_READING: a vehicle in a collision or teleporting)
-    replaced by that vehicle's last reading [m/s^2].
-
-    A missing value is no measurement: holding the last one adds no jerk, where the raw -2^30 m/s^2
-    entered the jerk sums (mean RMS jerk of 10^5-10^7 m/s^3 near capacity), counted as a yield and reached
-    the learned policies' observations (docs/metrics.md, 'Missing acceleration readings').
-    """
-    return np.where(accel <= INVALID_READING, last, accel)
 
 
 @dataclass(frozen=True)
@@ -264,7 +253,6 @@ class EpisodeStepper:
         self.step_count = 0
         self.time_s = 0.0
         self.finished = False
-        self._accel_now = np.zeros(0)
         self._prev_jerk_sum = np.zeros(fleet.size)
         self._prev_jerk_count = np.zeros(fleet.size, dtype=np.int64)
         self._pending: _Decision | None = None
@@ -332,11 +320,9 @@ class EpisodeStepper:
             if self._ramp is not None:
                 self._ramp.forget(set(arrived))
             self.observer.departed(fleet.slots_of(arrived))
-        self._accel_now = accel = session.accelerations(fleet.active_ids)
-        if accel.size and accel.min() <= INVALID_READING:
-            self._accel_now = held_accelerations(accel, self.recorder.last_accelerations(fleet.active_slots))
         if fleet.active_ids:
-            self.recorder.record_accelerations(fleet.active_slots, self._accel_now)
+            # Every vehicle's acceleration at every step (the jerk metric); the recorder holds missing readings.
+            self.recorder.buffer_readings(fleet.active_slots, session.accelerations(fleet.active_ids))
             self.watch.update(session, fleet, self.recorder, time_s)
         if clock.budget_s is not None and time_s > clock.budget_s:
             raise SimulationError(f"simulated time budget of {clock.budget_s:g} s exceeded at t={time_s:g} s")
@@ -368,11 +354,12 @@ class EpisodeStepper:
     def observe(self) -> TrafficState | None:
         """The state of every vehicle on a known lane at this decision step; None when there is none."""
         fleet, lanes, scenario = self.fleet, self.lanes, self.scenario
-        ids, slots, accel_now = fleet.active_ids, fleet.active_slots, self._accel_now
+        ids, slots = fleet.active_ids, fleet.active_slots
         self._pending = None
         if not ids:
             self._resolve_probe(slots, np.zeros(0))
             return None
+        accel_now = self.recorder.latest_accelerations()  # this step's, of `slots`: read at every step
         code = lanes.codes(self.session.lanes(ids))
         on_lane = lanes.corridor[code] >= 0
         if not on_lane.all():

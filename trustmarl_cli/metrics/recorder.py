@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from trustmarl_cli.sim.session import INVALID_READING
+
 YIELD_MARGIN = 0.3  # slowing this much below car following counts as yielding [m/s^2]
 
 
@@ -27,9 +29,23 @@ def interval_share_in_zone(x_start: np.ndarray, x_end: np.ndarray, zone_start_m:
     low = np.minimum(x_start, x_end)
     high = np.maximum(x_start, x_end)
     moved = high - low
-    overlap = np.clip(np.minimum(high, zone_end_m) - np.maximum(low, zone_start_m), 0.0, None)
+    overlap = np.maximum(np.minimum(high, zone_end_m) - np.maximum(low, zone_start_m), 0.0)  # = np.clip(.., 0, None)
     inside = ((x_end >= zone_start_m) & (x_end <= zone_end_m)).astype(float)
     return np.divide(overlap, moved, out=inside, where=moved > 1e-9)
+
+
+def held_accelerations(accel: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """SUMO's readings with each missing one (INVALID_READING: a vehicle in a collision or teleporting)
+    replaced by that vehicle's last reading [m/s^2].
+
+    A missing value is no measurement: holding the last one adds no jerk, where the raw -2^30 m/s^2
+    entered the jerk sums (mean RMS jerk of 10^5-10^7 m/s^3 near capacity), counted as a yield and reached
+    the learned policies' observations (docs/metrics.md, 'Missing acceleration readings').
+    """
+    return np.where(accel <= INVALID_READING, last, accel)
+
+
+READINGS_BLOCK = 16  # steps of raw readings kept before they are folded into the sums (1 s is 10) [steps]
 
 
 def _grow(array: np.ndarray, size: int, fill) -> np.ndarray:
@@ -73,9 +89,13 @@ class VehicleRecorder:
         self._aligned_steps = 0
         self.merge_encounters = np.zeros(0, dtype=np.int64)
         self.yields = np.zeros(0, dtype=np.int64)
+        # Raw readings of the steps since the last fold (`buffer_readings`), all of one active set.
+        self._buffer_slots: np.ndarray | None = None
+        self._buffer = np.zeros((READINGS_BLOCK, 0))
+        self._buffered = 0
 
     def reserve(self, n_slots: int) -> None:
-        self._flush()
+        self._flush()  # folds the buffered readings first: the arrays below are resized
         self.prev_accel = _grow(self.prev_accel, n_slots, 0.0)
         self.has_prev = _grow(self.has_prev, n_slots, False)
         self.jerk_sum = _grow(self.jerk_sum, n_slots, 0.0)
@@ -102,23 +122,91 @@ class VehicleRecorder:
     def record_accelerations(self, slots: np.ndarray, accel: np.ndarray) -> None:
         """|jerk| = |a_t - a_(t-1)| / dt per vehicle, summed over its steps (Eq 10's |da/dt|), and jerk^2.
 
-        The active set changes only every few seconds, so between changes the
-        sums live in arrays aligned with it (a few array operations a step) and
-        are moved to the per-slot arrays when the set changes or totals are read.
+        `accel` is one step's readings with the missing ones already held (`held_accelerations`). The
+        active set changes only every few seconds, so between changes the sums live in arrays aligned with
+        it (a few array operations a step) and are moved to the per-slot arrays when the set changes or
+        totals are read. This is the per-step reference of `buffer_readings`.
         """
+        self._fold_buffer()
+        self._record_block(slots, np.asarray(accel, dtype=float)[None, :])
+
+    def buffer_readings(self, slots: np.ndarray, raw: np.ndarray) -> None:
+        """One step's raw readings of the active set `slots` (INVALID_READING where SUMO has none), kept and
+        folded into the jerk sums a block of steps at a time: the same sums, bit for bit, as holding the
+        missing readings and calling `record_accelerations` at every step (tests/test_metric_readings.py),
+        in one array write a step instead of six array operations (issue 17)."""
+        if slots is not self._buffer_slots or self._buffered == READINGS_BLOCK:
+            self._fold_buffer()
+            if slots is not self._buffer_slots:
+                self._buffer_slots = slots
+                if self._buffer.shape[1] != slots.size:
+                    self._buffer = np.empty((READINGS_BLOCK, slots.size))
+        self._buffer[self._buffered] = raw
+        self._buffered += 1
+
+    def latest_accelerations(self) -> np.ndarray:
+        """The last buffered step's readings, the missing ones held (`held_accelerations`) [m/s^2]."""
+        if not self._buffered:
+            raise ValueError("VehicleRecorder.latest_accelerations: no buffered readings")
+        row = self._buffer[self._buffered - 1].copy()
+        if row.size and row.min() <= INVALID_READING:
+            self._fold_buffer()  # the held values come from the readings before; the last one is kept aligned
+            row = self._aligned_prev.copy()
+        return row
+
+    def _fold_buffer(self) -> None:
+        """Fold the buffered raw readings into the sums, as the reference does step by step: held where
+        missing (a missing reading makes the reference read the last values, which flushes the sums
+        there), then `record_accelerations`."""
+        count, slots = self._buffered, self._buffer_slots
+        if not count:
+            return
+        self._buffered = 0
+        rows = self._buffer[:count]
+        if not rows.size or rows.min() > INVALID_READING:
+            self._record_block(slots, rows)
+            return
+        start = 0
+        for k in np.flatnonzero((rows <= INVALID_READING).any(axis=1)).tolist():
+            if k > start:
+                self._record_block(slots, rows[start:k])
+            self._record_block(slots, held_accelerations(rows[k], self.last_accelerations(slots))[None, :])
+            start = k + 1
+        if start < count:
+            self._record_block(slots, rows[start:])
+
+    def _record_block(self, slots: np.ndarray, rows: np.ndarray) -> None:
+        """`rows` [m, n] consecutive steps of held readings of the active set `slots`, into the aligned sums.
+
+        The same float operations as one step at a time: each change is a_t - a_(t-1), and each sum
+        adds the changes in step order from its running value (a cumulative sum along the steps; a plain
+        `sum` may add pairwise, which rounds differently)."""
         if slots is not self._aligned_slots:
             self._flush()
             self._aligned_slots = slots
-            self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], accel)
+            self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], rows[0])
             self._aligned_sum = np.zeros(slots.size)
             self._aligned_sq = np.zeros(slots.size)
             self._aligned_steps = 0
             self.has_prev[slots] = True
-        change = accel - self._aligned_prev
-        self._aligned_sq += change * change
-        self._aligned_sum += np.abs(change, out=change)
-        self._aligned_prev = accel
-        self._aligned_steps += 1
+        if rows.shape[0] == 1:
+            change = rows[0] - self._aligned_prev
+            self._aligned_sq += change * change
+            self._aligned_sum += np.abs(change, out=change)
+        else:
+            stacked = np.empty((rows.shape[0] + 1, slots.size))
+            stacked[0] = self._aligned_prev
+            stacked[1:] = rows
+            change = stacked[1:] - stacked[:-1]
+            squares = np.empty_like(stacked)
+            squares[0] = self._aligned_sq
+            np.multiply(change, change, out=squares[1:])
+            self._aligned_sq = np.cumsum(squares, axis=0)[-1]
+            stacked[0] = self._aligned_sum
+            np.abs(change, out=stacked[1:])
+            self._aligned_sum = np.cumsum(stacked, axis=0)[-1]
+        self._aligned_prev = rows[-1].copy()
+        self._aligned_steps += rows.shape[0]
 
     def last_accelerations(self, slots: np.ndarray) -> np.ndarray:
         """Each vehicle's last recorded acceleration [m/s^2]; 0 for one without a reading yet."""
@@ -126,6 +214,7 @@ class VehicleRecorder:
         return np.where(self.has_prev[slots], self.prev_accel[slots], 0.0)
 
     def _flush(self) -> None:
+        self._fold_buffer()
         slots = self._aligned_slots
         if slots is None:
             return

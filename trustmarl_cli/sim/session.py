@@ -53,6 +53,8 @@ class SumoSession:
         self._get_pos = native.vehicle_getLanePosition
         self._get_speed = native.vehicle_getSpeed
         self._step = native.simulation_step
+        self._departed = native.simulation_getDepartedIDList
+        self._arrived = native.simulation_getArrivedIDList
         self._open = False
 
     def __enter__(self) -> SumoSession:
@@ -77,10 +79,10 @@ class SumoSession:
         self._step(0.0)
 
     def departed(self) -> tuple[str, ...]:
-        return self._sumo.simulation.getDepartedIDList()
+        return self._departed()
 
     def arrived(self) -> tuple[str, ...]:
-        return self._sumo.simulation.getArrivedIDList()
+        return self._arrived()
 
     def colliding(self) -> set[str]:
         """Vehicles in a collision at this step, colliders and victims. Under `--collision.action warn`
