@@ -13,8 +13,10 @@ and the fastest counts (this VM's timings vary by 10-50 %):
     +1 Hz state   + lane, position and speed of every vehicle once per second (the human model's reads)
     10 Hz I/O     a learned method's traffic: lane, position, speed of every vehicle and
                   setAcceleration for every CAV at every 0.1 s step, plus the jerk reads
-    +policy       10 Hz I/O plus the shipped trust-marl policy's numpy forward pass for every
-                  CAV on zero observations (no observation building, no games)
+    +policy       10 Hz I/O plus the shipped trust-marl policy's numpy forward pass (its k-decision
+                  window, Eqs 15-16) for every CAV on zero observations once a second, at the
+                  default policy decision interval (no observation building, no games); until
+                  0.4.3 this pass ran at every 0.1 s step
 
 Each floor is a lower bound on a method's ratio to bare SUMO: `human`,
 `rule-based` and the games pay at least "+1 Hz state", a learned method at
@@ -79,7 +81,7 @@ def traffic_seconds(job, level: str) -> float:
             if not every_step:
                 continue
             cav = np.flatnonzero(is_cav[fleet.active_slots])
-            if policy is not None and cav.size:
+            if policy is not None and cav.size and step % human_every == 0:  # decisions at the 1 s default
                 obs = np.zeros((cav.size, policy.layout.dim), dtype=np.float32)
                 policy.act(fleet.active_slots[cav], obs, np.ones((cav.size, 3), dtype=bool))
             session.release_speeds([ids[k] for k in cav])
