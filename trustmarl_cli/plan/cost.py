@@ -20,8 +20,9 @@ from collections.abc import Iterable
 
 from trustmarl_cli.spec.models import JobSpec
 
-# bench/episode.py: a `human` paper episode (900 veh/h, 1 h + 5 h, 10 km mainline), 2-core development machine.
-REFERENCE_EPISODE_CPU_S = 57.0  # [s]
+# bench/episode.py: a `human` paper episode (900 veh/h, 1 h + 5 h, 10 km mainline), 2-core development machine,
+# otherwise idle: the minimum of three alternated runs (2026-12-18, 73c8529; docs/decisions/speed.md).
+REFERENCE_EPISODE_CPU_S = 73.0  # [s]
 REFERENCE_DENSITY_VPH = 900.0  # [veh/h]
 REFERENCE_SIMULATED_S = 3_600.0 + 18_000.0 + 10_000.0 / 33.3  # [s] warm-up + collection + drain (one trip)
 REFERENCE_MAINLINE_KM = 10.0  # [km]
@@ -30,18 +31,25 @@ CPU_S_PER_VEHICLE_KM = REFERENCE_EPISODE_CPU_S / (
 )  # [s / (veh km)], about 8e-4
 JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network (tiny test episodes: 0.2-0.3 s)
 
-# Controller cost relative to `human`, at the penetration [%] it was measured at (README, "Speed";
-# 2026-12-12, same session and machine): human 57.0 s, trust-sensitive-hv (70 %) 69.4 s, game-theory
-# (100 %) 67.0 s for the 6 h paper episode; trust-marl (70 %, 10 Hz policy, numpy inference) 283 s against
-# human's 60.0 s measured back to back on 2026-12-13 (version 0.3.0). The learned methods share trust-marl's cost (one policy step per CAV at 10 Hz); rule-based and
-# methods not listed: assumed 1.0 (not benched).
+# Controller cost relative to `human` at 0 %, at the penetration [%] it was measured at, on the same paper
+# episode and machine in the same session (2026-12-18, idle, minima of `--repeat 3`; docs/decisions/speed.md):
+# trust-sensitive-hv (70 %) 93.98 s and game-theory (100 %) 91.18 s against human's 73.01 s; trust-marl (70 %,
+# the 0.4.3 policy deciding every 1 s) 167.76 s against human's 76.72 s at 9924bb1. `human` itself with CAVs
+# runs the four trust roles and the rewards: 81.83 s at 70 % (bench/floor.py, same session). `marl` costs as
+# `trust-marl` and `marl-gt` 1.31x it (bench/cost_check.py on the learned-900 runs: measured/estimated 0.68,
+# 0.665 and 0.87 under one factor); `noncoop-marl` is taken as `marl`, `rule-based` as `human` (the same
+# observer and rewards, no game; cost_check: 9.3 and 8.4 s against human's 8.9 and 10.9 s). Not listed: 1.0.
+# The games' cost grows faster than the traffic (2,400 veh/h: docs/decisions/speed.md), which this linear
+# model does not carry: expect it to under-estimate the game methods near capacity.
 METHOD_FACTORS: dict[str, tuple[float, float]] = {
-    "trust-sensitive-hv": (1.22, 70.0),
-    "game-theory": (1.18, 100.0),
-    "trust-marl": (4.7, 70.0),
-    "marl": (4.7, 70.0),
-    "marl-gt": (4.7, 70.0),
-    "noncoop-marl": (4.7, 70.0),
+    "human": (1.12, 70.0),
+    "rule-based": (1.12, 70.0),
+    "trust-sensitive-hv": (1.29, 70.0),
+    "game-theory": (1.25, 100.0),
+    "trust-marl": (2.19, 70.0),
+    "marl": (2.19, 70.0),
+    "marl-gt": (2.87, 70.0),
+    "noncoop-marl": (2.19, 70.0),
 }
 
 
