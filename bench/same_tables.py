@@ -63,7 +63,8 @@ def main() -> None:
     parser.add_argument("after", type=Path)
     parser.add_argument("--repeat", type=int, default=1)
     args, job_args = parser.parse_known_args()
-    job_args = ["--warmup", "300", "--duration", "900", *job_args]
+    defaults = {"--warmup": "300", "--duration": "900"}
+    job_args = [*(item for flag, value in defaults.items() if flag not in job_args for item in (flag, value)), *job_args]
     times: dict[str, list[float]] = {"before": [], "after": []}
     frames = {}
     with tempfile.TemporaryDirectory(prefix="same-tables-") as tmp:
