@@ -179,7 +179,7 @@ class VehicleRecorder:
         """`rows` [m, n] consecutive steps of held readings of the active set `slots`, into the aligned sums.
 
         The same float operations as one step at a time: each change is a_t - a_(t-1), and each sum
-        adds the changes in step order from its running value (a cumulative sum along the steps; a plain
+        adds the changes in step order from its running value (`np.add.accumulate` along the steps; a plain
         `sum` may add pairwise, which rounds differently)."""
         if slots is not self._aligned_slots:
             self._flush()
@@ -198,13 +198,11 @@ class VehicleRecorder:
             stacked[0] = self._aligned_prev
             stacked[1:] = rows
             change = stacked[1:] - stacked[:-1]
-            squares = np.empty_like(stacked)
-            squares[0] = self._aligned_sq
-            np.multiply(change, change, out=squares[1:])
-            self._aligned_sq = np.cumsum(squares, axis=0)[-1]
-            stacked[0] = self._aligned_sum
-            np.abs(change, out=stacked[1:])
-            self._aligned_sum = np.cumsum(stacked, axis=0)[-1]
+            terms = np.empty((rows.shape[0] + 1, 2, slots.size))  # per step: (Δa², |Δa|), after the running sums
+            terms[0, 0], terms[0, 1] = self._aligned_sq, self._aligned_sum
+            np.multiply(change, change, out=terms[1:, 0])
+            np.abs(change, out=terms[1:, 1])
+            self._aligned_sq, self._aligned_sum = np.add.accumulate(terms, axis=0)[-1]
         self._aligned_prev = rows[-1].copy()
         self._aligned_steps += rows.shape[0]
 
