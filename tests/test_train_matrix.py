@@ -166,6 +166,25 @@ def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):
     assert (tmp_path / "report" / "training.png").stat().st_size > 10_000
 
 
+def test_the_report_leaves_out_a_training_still_in_progress_and_says_so(two_jobs, tmp_path):
+    """A figure that spans sessions: a run not yet through its stages would cut every line to its steps."""
+    import json
+    import shutil
+
+    _, out = two_jobs
+    copy = tmp_path / "figure"
+    shutil.copytree(out, copy)
+    running = next((copy / "runs" / "trust-marl").rglob("progress.json"))
+    progress = json.loads(running.read_text())
+    running.write_text(json.dumps({**progress, "done_stages": []}))  # as between two checkpoints of stage 1
+    result = _cli("report", str(copy), "--out", str(tmp_path / "report"))
+    assert result.exit_code == 0, result.output
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "left out 1 training(s) still in progress" in text and running.parent.name in text
+    curves = pd.read_csv(tmp_path / "report" / "training_curves.csv")
+    assert set(zip(curves.algorithm, curves.method)) == {("masac", "marl")}
+
+
 def test_dask_gives_the_same_checkpoints_as_local_workers(two_jobs, tmp_path, dask_cluster):
     matrix, whole = two_jobs
     result = _cli("train", str(matrix), "--scheduler", dask_cluster.scheduler_address, "--out", str(tmp_path / "d"))

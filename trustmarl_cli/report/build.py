@@ -107,7 +107,7 @@ def build_report(
     out_dir = Path(out_dir)
     warnings: list[str] = []
     results = load_results(dirs, warnings_out=warnings)
-    train = load_training(training_files([*dirs, *map(Path, training)]), warnings_out=warnings)
+    train = load_training(training_files([*dirs, *map(Path, training)], warnings_out=warnings), warnings_out=warnings)
     episodes = with_conflict_rate(results.episodes)
     flows, trust, timespace = (results.tables[name] for name in ("flows", "trust", "timespace"))
     methods = sorted(episodes["method"].unique())
@@ -176,7 +176,7 @@ def build_training_report(paths: Sequence[Path], out_dir: Path, *, level: float 
     paths = [Path(p) for p in paths]
     out_dir = Path(out_dir)
     warnings: list[str] = []
-    train = load_training(training_files(paths), warnings_out=warnings)
+    train = load_training(training_files(paths, warnings_out=warnings), warnings_out=warnings)
     if train is None:
         raise ResultsError(f"{', '.join(map(str, paths))}: no readable training curves "
                            "(runs/**/training.parquet or training.parquet)")

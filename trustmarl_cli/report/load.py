@@ -281,16 +281,40 @@ def is_training_folder(path: Path) -> bool:
     return (path / TRAINING_RUNS_DIR).is_dir() or (path / TRAINING_CURVES).is_file()
 
 
-def training_files(paths: Sequence[Path]) -> list[Path]:
+def training_in_progress(run_dir: Path) -> bool:
+    """A training matrix's run folder whose curriculum (or stage) is not done yet (its job.json and
+    progress.json, as `train.jobs.TrainingJobs.is_finished` reads them; unreadable ones count as done, so
+    that their curves still reach the report and its warnings)."""
+    from trustmarl_cli.train.curriculum import STAGES
+
+    try:
+        stage = json.loads((run_dir / "job.json").read_text())["job"]["stage"]
+        done = json.loads((run_dir / "progress.json").read_text())["done_stages"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    wanted = STAGES if stage == "curriculum" else (str(stage),)
+    return not set(wanted) <= set(map(str, done))
+
+
+def training_files(paths: Sequence[Path], *, warnings_out: list[str] | None = None) -> list[Path]:
     """Training-curve files: each training folder's curves, `*.parquet` under each results folder's
-    `training/`, plus files given directly."""
+    `training/`, plus files given directly.
+
+    Of a training matrix's folder (runs/) only the finished trainings count: one still running would cut
+    every line's common step range to where it stands (a figure that spans sessions is drawn from the
+    trainings done so far); each one left out is named in `warnings_out`."""
     found: list[Path] = []
     for path in map(Path, paths):
         if path.is_file():
             found.append(path)
         elif (path / TRAINING_RUNS_DIR).is_dir():
-            found += sorted(p for p in (path / TRAINING_RUNS_DIR).rglob(TRAINING_CURVES)
+            curves = sorted(p for p in (path / TRAINING_RUNS_DIR).rglob(TRAINING_CURVES)
                             if not any(part.startswith((".", "_")) for part in p.relative_to(path).parts))
+            running = [p for p in curves if training_in_progress(p.parent)]
+            if running and warnings_out is not None:
+                warnings_out.append(f"left out {len(running)} training(s) still in progress in {path}: "
+                                    + ", ".join(str(p.parent.relative_to(path / TRAINING_RUNS_DIR)) for p in running))
+            found += [p for p in curves if p not in running]
         elif (path / TRAINING_CURVES).is_file():
             found.append(path / TRAINING_CURVES)
         elif (path / TRAINING_DIR).is_dir():
