@@ -48,6 +48,7 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import ADDED_COLUMNS, PARTITION_SCHEMA, TABLE_SCHEMAS
+from trustmarl_cli.spec.training import CURRICULUM_STAGES
 from trustmarl_cli.errors import first_line, names_listed
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
@@ -283,16 +284,14 @@ def is_training_folder(path: Path) -> bool:
 
 def training_in_progress(run_dir: Path) -> bool:
     """A training matrix's run folder whose curriculum (or stage) is not done yet (its job.json and
-    progress.json, as `train.jobs.TrainingJobs.is_finished` reads them; unreadable ones count as done, so
+    progress.json, as `train.jobs.TrainingJobs.is_finished` reads them, without importing train/; unreadable ones count as done, so
     that their curves still reach the report and its warnings)."""
-    from trustmarl_cli.train.curriculum import STAGES
-
     try:
         stage = json.loads((run_dir / "job.json").read_text())["job"]["stage"]
         done = json.loads((run_dir / "progress.json").read_text())["done_stages"]
     except (OSError, ValueError, KeyError, TypeError):
         return False
-    wanted = STAGES if stage == "curriculum" else (str(stage),)
+    wanted = CURRICULUM_STAGES if stage == "curriculum" else (str(stage),)
     return not set(wanted) <= set(map(str, done))
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import Field, model_validator
 
@@ -19,7 +19,8 @@ from trustmarl_cli.spec.models import ScenarioSpec, Seed, _Frozen
 
 LearnedMethodName = Literal["trust-marl", "marl", "marl-gt", "noncoop-marl"]  # control.learned.LEARNED_METHODS
 AlgorithmName = Literal["masac", "maddpg", "mappo", "maa2c"]  # learn.algos.ALGORITHMS
-StageName = Literal["curriculum", "1", "2", "3", "4", "5"]  # train.curriculum.STAGES, or all in order
+StageName = Literal["curriculum", "1", "2", "3", "4", "5"]  # one stage, or all in order
+CURRICULUM_STAGES: tuple[str, ...] = tuple(name for name in get_args(StageName) if name != "curriculum")  # in order
 
 
 class TrainingEpisodeSpec(_Frozen):

@@ -27,9 +27,9 @@ import numpy as np
 
 from trustmarl_cli.errors import CheckpointError, SpecError
 from trustmarl_cli.files import atomic_write
-from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec
+from trustmarl_cli.spec.training import CURRICULUM_STAGES, TrainingEpisodeSpec, TrainJobSpec
 
-STAGES = ("1", "2", "3", "4", "5")
+STAGES = CURRICULUM_STAGES
 STAGE_CELLS = {  # (density veh/h, CAV penetration %) per stage; stage 5 draws its cells
     "1": ((300.0, 100.0),),
     "2": ((300.0, 70.0),),
