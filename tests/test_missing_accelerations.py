@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trustmarl_cli.metrics.recorder import VehicleRecorder
-from trustmarl_cli.episode.stepper import held_accelerations
+from trustmarl_cli.metrics.recorder import VehicleRecorder, held_accelerations
 from trustmarl_cli.sim.session import INVALID_READING
 
 

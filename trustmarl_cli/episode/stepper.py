@@ -32,7 +32,7 @@ import numpy as np
 from trustmarl_cli.control.base import Actions, TrafficState
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
-from trustmarl_cli.metrics.recorder import VehicleRecorder, held_accelerations  # noqa: F401 (re-exported)
+from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
 from trustmarl_cli.metrics.shield import ShieldCounts
 from trustmarl_cli.metrics.timespace import TimespaceRecorder

@@ -133,7 +133,7 @@ class VehicleRecorder:
     def buffer_readings(self, slots: np.ndarray, raw: np.ndarray) -> None:
         """One step's raw readings of the active set `slots` (INVALID_READING where SUMO has none), kept and
         folded into the jerk sums a block of steps at a time: the same sums, bit for bit, as holding the
-        missing readings and calling `record_accelerations` at every step (tests/test_metric_readings.py),
+        missing readings and calling `record_accelerations` at every step (tests/test_buffered_readings.py),
         in one array write a step instead of six array operations (issue 17)."""
         if slots is not self._buffer_slots or self._buffered == READINGS_BLOCK:
             self._fold_buffer()

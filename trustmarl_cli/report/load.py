@@ -48,8 +48,8 @@ import pyarrow.parquet as pq
 
 from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import ADDED_COLUMNS, PARTITION_SCHEMA, TABLE_SCHEMAS
-from trustmarl_cli.spec.training import CURRICULUM_STAGES
 from trustmarl_cli.errors import first_line, names_listed
+from trustmarl_cli.spec.training import stages_to_train
 
 _PARSERS = {"method": str, "penetration": float, "density": float, "seed": int}
 _REPAIR_HINT = "; to repair, run `trustmarl run <matrix> --out {dir}` again (`trustmarl verify {dir}` lists every problem)"
@@ -284,15 +284,14 @@ def is_training_folder(path: Path) -> bool:
 
 def training_in_progress(run_dir: Path) -> bool:
     """A training matrix's run folder whose curriculum (or stage) is not done yet (its job.json and
-    progress.json, as `train.jobs.TrainingJobs.is_finished` reads them, without importing train/; unreadable ones count as done, so
-    that their curves still reach the report and its warnings)."""
+    progress.json, by the rule `train.jobs.TrainingJobs.is_finished` applies; unreadable ones count as done,
+    so that their curves still reach the report and its warnings)."""
     try:
         stage = json.loads((run_dir / "job.json").read_text())["job"]["stage"]
         done = json.loads((run_dir / "progress.json").read_text())["done_stages"]
     except (OSError, ValueError, KeyError, TypeError):
         return False
-    wanted = CURRICULUM_STAGES if stage == "curriculum" else (str(stage),)
-    return not set(wanted) <= set(map(str, done))
+    return not set(stages_to_train(stage)) <= set(map(str, done))
 
 
 def training_files(paths: Sequence[Path], *, warnings_out: list[str] | None = None) -> list[Path]:

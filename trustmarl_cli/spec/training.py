@@ -23,6 +23,11 @@ StageName = Literal["curriculum", "1", "2", "3", "4", "5"]  # one stage, or all 
 CURRICULUM_STAGES: tuple[str, ...] = tuple(name for name in get_args(StageName) if name != "curriculum")  # in order
 
 
+def stages_to_train(stage: str) -> tuple[str, ...]:
+    """The stages a training of `stage` runs, in order: every curriculum stage, or the one named."""
+    return CURRICULUM_STAGES if stage == "curriculum" else (str(stage),)
+
+
 class TrainingEpisodeSpec(_Frozen):
     """The short SUMO episodes training runs on (docs/decisions/learning.md: a 3 km corridor)."""
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from trustmarl_cli.errors import CheckpointError, SpecError
 from trustmarl_cli.files import atomic_write
-from trustmarl_cli.spec.training import CURRICULUM_STAGES, TrainingEpisodeSpec, TrainJobSpec
+from trustmarl_cli.spec.training import CURRICULUM_STAGES, TrainingEpisodeSpec, TrainJobSpec, stages_to_train
 
 STAGES = CURRICULUM_STAGES
 STAGE_CELLS = {  # (density veh/h, CAV penetration %) per stage; stage 5 draws its cells
@@ -66,7 +66,7 @@ class TrainingRun:
         return self.job.steps
 
     def stages(self) -> tuple[str, ...]:
-        return STAGES if self.job.stage == "curriculum" else (self.job.stage,)
+        return stages_to_train(self.job.stage)
 
     def learner_config(self):
         """The job's `LearnerConfig`: its defaults with the job's overrides."""

@@ -26,8 +26,8 @@ from pydantic import ValidationError
 
 from trustmarl_cli.errors import CheckpointError, SpecError
 from trustmarl_cli.files import atomic_write, remove_temps
-from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, TrainLine, TrainMatrixSpec
-from trustmarl_cli.train.curriculum import STAGES, Progress, TrainingRun, read_progress, train, written_files
+from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, TrainLine, TrainMatrixSpec, stages_to_train
+from trustmarl_cli.train.curriculum import Progress, TrainingRun, read_progress, train, written_files
 
 JOB_FILE = "job.json"
 PUBLISHED = ("policy.pt", "progress.json", "training.parquet")  # what `publish_to` copies of a finished job
@@ -79,8 +79,8 @@ class TrainingJobs:
             progress = self.progress(out_dir, job)
         except CheckpointError:  # not finished: running it records the error as the job's failure
             return False
-        wanted = STAGES if job.stage == "curriculum" else (job.stage,)
-        return (recorded == job.job_id and progress is not None and set(wanted) <= set(progress.done_stages)
+        return (recorded == job.job_id and progress is not None
+                and set(stages_to_train(job.stage)) <= set(progress.done_stages)
                 and (folder / "policy.pt").is_file())
 
     def status(self, out_dir: Path, job: TrainJobSpec) -> TrainingStatus:
