@@ -75,6 +75,7 @@ def test_a_training_matrix_expands_into_content_addressed_jobs():
     assert {(j.method, j.algorithm) for j in jobs} == {("trust-marl", "masac"), ("marl", "masac"), ("marl", "maddpg"),
                                                        ("marl", "mappo"), ("marl", "maa2c")}
     assert len({j.job_id for j in jobs}) == len(jobs)
+    assert [j.seed for j in jobs[:5]] == [0] * 5 and jobs[5].seed == 1  # seed by seed: every line gets seed 0 first
     again = expand_training(load_training_matrix(TRAIN_EXPERIMENTS / "figure4.yaml"), trustmarl_cli.__version__)
     assert [j.job_id for j in again] == [j.job_id for j in jobs]
     longer = expand_training(matrix.model_copy(update={"steps": matrix.steps + 1}), trustmarl_cli.__version__)
@@ -117,6 +118,7 @@ def test_the_spec_names_agree_with_the_registries():
     (TWO_JOBS.replace("warmup_steps: 20", "warmup_stepz: 20"), "learner.warmup_stepz"),
     (TWO_JOBS.replace("algorithm: masac", "algorithm: sac"), "lines[0].algorithm"),
     (TWO_JOBS.replace("batch_size: 16", "batch_size: 0"), "batch_size"),
+    (TWO_JOBS + "curves_to: figure4.csv\n", "curves_to"),
 ])
 def test_a_bad_training_matrix_is_one_line_naming_the_key_and_writes_nothing(tmp_path, text, named):
     matrix = tmp_path / "bad.yaml"
@@ -152,6 +154,26 @@ def test_the_matrix_trains_every_job_and_a_rerun_skips_them(two_jobs):
     assert result.exit_code == 0, result.output
     assert "2 trainings: 0 done, 2 already finished, 0 failed" in result.output
     assert _digests(out) == before
+
+
+def test_a_matrix_writes_its_finished_curves_as_one_parquet_file_in_job_order(two_jobs, tmp_path):
+    matrix, out = two_jobs
+    jobs = expand_training(load_training_matrix(matrix), trustmarl_cli.__version__)
+    each = [pd.read_parquet(job_dir(out, job) / "training.parquet") for job in jobs]
+    combined = pd.read_parquet(out / "curves.parquet")
+    assert list(combined.job_id.unique()) == [job.job_id for job in jobs]
+    assert len(combined) == sum(map(len, each))
+    for job, frame in zip(jobs, each):
+        mine = combined[combined.job_id == job.job_id].reset_index(drop=True)
+        assert mine[frame.columns].equals(frame), job.job_id  # a column only the other has is null here
+    # curves_to ships the same file elsewhere; it changes no job id, so the finished jobs are skipped
+    shipped = tmp_path / "ship" / "figure.parquet"
+    with_target = tmp_path / "two.yaml"
+    with_target.write_text(matrix.read_text() + f"curves_to: {shipped}\n")
+    result = _cli("train", str(with_target), "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert "0 done, 2 already finished" in result.output and "curves of 2 finished trainings" in result.output
+    assert pd.read_parquet(shipped).equals(combined)
 
 
 def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):

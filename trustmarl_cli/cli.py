@@ -423,9 +423,16 @@ def train(
             _training_dry_run(console, job_list, kind, out_dir)
             return
         ensure_writable(out_dir)
+        if matrix is not None and spec.curves_to:
+            ensure_writable(Path(spec.curves_to).parent)
+        # A matrix's curves are rewritten after every finished training: a figure that spans sessions is
+        # shipped as far as it got, whenever the command stops.
+        write_curves = ((lambda: _write_matrix_curves(job_list, kind, out_dir, spec.curves_to))
+                        if matrix is not None else None)
         try:
             summary = _train_with_progress(console, job_list, kind, out_dir, jobs or _default_workers(),
-                                           scheduler=scheduler or None, retries=retries)
+                                           scheduler=scheduler or None, retries=retries,
+                                           after_each_success=write_curves)
         except KeyboardInterrupt:
             Console(stderr=True).print(
                 f"[yellow]interrupted:[/yellow] finished trainings and the last checkpoint of each unfinished one "
@@ -434,6 +441,11 @@ def train(
             raise typer.Exit(code=EXIT_INTERRUPTED) from None
     console.print(f"{summary.total} trainings: {summary.done} done, {summary.skipped} already finished, "
                   f"{summary.failed} failed; results in {out_dir}", highlight=False, soft_wrap=True)
+    if write_curves is not None:
+        with _user_errors():
+            written = write_curves()
+        if written:
+            console.print(written, highlight=False, soft_wrap=True)
     if summary.failed:
         err = Console(stderr=True)
         for outcome in summary.failures[:_FAILURES_SHOWN]:
@@ -442,6 +454,20 @@ def train(
         err.print("failure records (with tracebacks) are in " + escape(str(out_dir / "_failures")) +
                   "; rerun the same command to retry them", highlight=False, soft_wrap=True)
         raise typer.Exit(code=1)
+
+
+def _write_matrix_curves(job_list: list, kind, out_dir: Path, curves_to: str | None) -> str | None:
+    """One Parquet file of every finished training's curves, in the folder and at the matrix's `curves_to`;
+    the line saying so, or None while no training is finished."""
+    from trustmarl_cli.train.jobs import CURVES_FILE, finished_curves, write_curves
+
+    curves = finished_curves(out_dir, job_list, kind)
+    if curves is None:
+        return None
+    targets = [out_dir / CURVES_FILE, *([Path(curves_to)] if curves_to else [])]
+    write_curves(curves, targets)
+    return (f"curves of {curves['job_id'].nunique()} finished trainings ({len(curves)} episodes): "
+            + ", ".join(str(t) for t in targets))
 
 
 def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> None:
@@ -466,8 +492,9 @@ def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> 
 
 
 def _train_with_progress(console: Console, job_list: list, kind, out_dir: Path, n_workers: int, *,
-                         scheduler: str | None, retries: int):
-    """Run the trainings under a bar of jobs done / total, with the episodes trained so far."""
+                         scheduler: str | None, retries: int, after_each_success=None):
+    """Run the trainings under a bar of jobs done / total, with the episodes trained so far;
+    `after_each_success()` runs in this process after every training that finishes."""
     import threading
 
     from trustmarl_cli.errors import CheckpointError
@@ -498,6 +525,8 @@ def _train_with_progress(console: Console, job_list: list, kind, out_dir: Path, 
             nonlocal failed
             failed += not outcome.ok
             progress.update(task, advance=1, failed=failed, episodes=episodes())
+            if outcome.ok and not outcome.skipped and after_each_success is not None:
+                after_each_success()
 
         def on_notice(message: str) -> None:
             progress.console.print(f"[yellow]notice:[/yellow] {escape(message)}", highlight=False, soft_wrap=True)

@@ -13,3 +13,4 @@ seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 stage: curriculum
 steps: 2000                 # decision steps per stage (5 stages; 1 s decisions): 10,000 simulated seconds
                             # per run, about 6 CPU hours for the 50 runs on this 2-core machine (issue 16)
+curves_to: policies/figure4_training.parquet   # every finished run's curves, one file, shipped in git

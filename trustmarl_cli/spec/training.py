@@ -113,6 +113,10 @@ class TrainMatrixSpec(_Frozen):
         None, min_length=1,
         description="copy each finished job's policy.pt, progress.json and training.parquet to "
                     "<publish_to>/<method>/ (one job per method), where the controllers load shipped policies")
+    curves_to: str | None = Field(
+        None, min_length=1, pattern=r"\.parquet$",
+        description="also write the curves of every finished training (the folder's curves.parquet) to this "
+                    "Parquet file, e.g. policies/figure4_training.parquet to ship a figure")
 
     @model_validator(mode="after")
     def _lines_one_way(self) -> TrainMatrixSpec:

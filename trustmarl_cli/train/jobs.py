@@ -8,6 +8,7 @@ training matrix's folder DIR:
     DIR/runs/<method>/<algorithm>/seed<seed>-<job_id>/   policy.pt, stage<N>.pt, training_state.pt,
                                                          progress.json, training.parquet, job.json
     DIR/_failures/<job_id>.json                          the last failure of a job, as for episodes
+    DIR/curves.parquet                                   every finished training's curves, one file (write_curves)
 
 `single_folder=True` trains the one job straight into DIR (the `trustmarl train
 --method ...` shortcut, so `policies/<method>/policy.pt` stays where the
@@ -22,6 +23,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import pandas as pd
 from pydantic import ValidationError
 
 from trustmarl_cli.errors import CheckpointError, SpecError
@@ -30,6 +32,7 @@ from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, Train
 from trustmarl_cli.train.curriculum import Progress, TrainingRun, read_progress, train, written_files
 
 JOB_FILE = "job.json"
+CURVES_FILE = "curves.parquet"  # a matrix folder's curves of all its finished trainings, in job order
 PUBLISHED = ("policy.pt", "progress.json", "training.parquet")  # what `publish_to` copies of a finished job
 
 
@@ -149,3 +152,18 @@ def check_learner_overrides(jobs: list[TrainJobSpec]) -> None:
         except ValueError as exc:
             names = str(exc).split(":")[-1].strip()
             raise SpecError(f"learner: {names}: out of range (learn/config.py LearnerConfig)") from None
+
+
+def finished_curves(out_dir: Path, jobs: list[TrainJobSpec], kind: TrainingJobs) -> pd.DataFrame | None:
+    """The `training.parquet` rows of every finished job, in job order (a column one algorithm lacks, such as
+    MAPPO's clip fraction, is null in the others' rows); None when none is finished. Every row names its
+    job (`job_id`, `method`, `algorithm`, `seed`), so the one frame is a whole figure's curves."""
+    frames = [pd.read_parquet(kind.folder(out_dir, job) / "training.parquet")
+              for job in jobs if kind.is_finished(out_dir, job)]
+    return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def write_curves(curves: pd.DataFrame, targets: list[Path]) -> None:
+    """Write the combined curves to each target whole (atomic_write): a reader never sees half a file."""
+    for target in targets:
+        atomic_write(Path(target), lambda handle: curves.to_parquet(handle, index=False))
