@@ -9,9 +9,10 @@ simulated, times a per-method factor for the controller's work on the CAVs:
 about one free-flow trip over the mainline, since the drain follows the last
 collected vehicles to their arrival). The factor grows linearly with the CAV
 share, from 1 at 0 % to the method's measured factor at the penetration it
-was measured at. It is an estimate for planning (expect +-30 %): the bench
-numbers come from 900 veh/h only, and at low density a fixed per-step cost
-that this model does not separate makes real episodes somewhat dearer.
+was measured at. It is an estimate for planning (expect +-30 %): the factors
+come from 900 veh/h benchmarks and were checked on 900-2,400 veh/h cells
+(bench/cost_check.py), and at low density a fixed per-step cost that this
+model does not separate makes real episodes somewhat dearer.
 """
 
 from __future__ import annotations
@@ -39,8 +40,9 @@ JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network 
 # `trust-marl` and `marl-gt` 1.31x it (bench/cost_check.py on the learned-900 runs: measured/estimated 0.68,
 # 0.665 and 0.87 under one factor); `noncoop-marl` is taken as `marl`, `rule-based` as `human` (the same
 # observer and rewards, no game; cost_check: 9.3 and 8.4 s against human's 8.9 and 10.9 s). Not listed: 1.0.
-# The games' cost grows faster than the traffic (2,400 veh/h: docs/decisions/speed.md), which this linear
-# model does not carry: expect it to under-estimate the game methods near capacity.
+# Near capacity the linear model holds: `human`, `game-theory` and `trust-sensitive-hv` at 70 %, 900/1,800/2,400
+# veh/h (400 s + 900 s, 3 seeds, one worker) took 0.91-1.15x their estimates (docs/decisions/speed.md); the
+# 1.5-1.9x read on earlier 2,400 veh/h runs were wall times of jobs that shared the two cores with trainings.
 METHOD_FACTORS: dict[str, tuple[float, float]] = {
     "human": (1.12, 70.0),
     "rule-based": (1.12, 70.0),
