@@ -176,6 +176,46 @@ def test_a_matrix_writes_its_finished_curves_as_one_parquet_file_in_job_order(tw
     assert pd.read_parquet(shipped).equals(combined)
 
 
+def test_a_fresh_folder_resumes_a_shipped_figure_and_trains_only_the_jobs_it_lacks(two_jobs, tmp_path):
+    """curves_to is what a clone ships: a figure that spans sessions resumes from it, not from training/."""
+    matrix, out = two_jobs
+    jobs = expand_training(load_training_matrix(matrix), trustmarl_cli.__version__)
+    shipped = tmp_path / "figure.parquet"
+    with_target = tmp_path / "two.yaml"
+    with_target.write_text(matrix.read_text() + f"curves_to: {shipped}\n")
+    assert _cli("train", str(with_target), "--out", str(out)).exit_code == 0
+    whole = pd.read_parquet(shipped)
+
+    fresh = tmp_path / "fresh"  # a clone: the shipped file, no training folder
+    result = _cli("train", str(with_target), "--out", str(fresh))
+    assert result.exit_code == 0, result.output
+    assert "0 done, 2 already finished" in result.output
+    assert not list(fresh.rglob("policy.pt")) and pd.read_parquet(shipped).equals(whole)
+
+    # a figure that lacks the second job trains that one only, and keeps the first job's rows as shipped
+    whole[whole.job_id == jobs[0].job_id].to_parquet(shipped, index=False)
+    result = _cli("train", str(with_target), "--out", str(fresh))
+    assert result.exit_code == 0, result.output
+    assert "1 done, 1 already finished" in result.output
+    assert [p.parent.name for p in fresh.rglob("policy.pt")] == [job_dir(fresh, jobs[1]).name]
+    again = pd.read_parquet(shipped)
+    assert list(again.job_id.unique()) == [job.job_id for job in jobs]
+    same = [c for c in whole.columns if c != "wall_s"]  # the retrained job reproduces its curves
+    assert again[same].equals(whole[same])
+
+
+def test_an_unreadable_curves_to_stops_the_run_before_training_and_is_left_as_it_is(two_jobs, tmp_path):
+    matrix, _ = two_jobs
+    shipped = tmp_path / "figure.parquet"
+    shipped.write_bytes(b"not parquet at all")
+    with_target = tmp_path / "two.yaml"
+    with_target.write_text(matrix.read_text() + f"curves_to: {shipped}\n")
+    result = _cli("train", str(with_target), "--out", str(tmp_path / "out"))
+    assert result.exit_code == 4, result.output
+    assert "curves_to" in result.output and len(result.output.strip().splitlines()) == 1
+    assert shipped.read_bytes() == b"not parquet at all" and not (tmp_path / "out").exists()
+
+
 def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):
     _, out = two_jobs
     result = _cli("report", str(out), "--out", str(tmp_path / "report"))

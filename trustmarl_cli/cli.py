@@ -398,7 +398,7 @@ def train(
     from trustmarl_cli.plan.training import expand_training
     from trustmarl_cli.run.store import ensure_writable
     from trustmarl_cli.spec.load import load_training_matrix
-    from trustmarl_cli.train.jobs import TrainingJobs, check_learner_overrides, one_job_matrix
+    from trustmarl_cli.train.jobs import TrainingJobs, check_learner_overrides, one_job_matrix, recorded_curves
 
     console = Console()
     shortcut = {"--stage": stage, "--algo": algo, "--method": method, "--seed": seed, "--steps": steps,
@@ -411,12 +411,14 @@ def train(
                                 "set them in the matrix")
             spec = load_training_matrix(matrix)
             out_dir = out if out is not None else Path("training") / spec.name
-            kind = TrainingJobs(publish_to=Path(spec.publish_to) if spec.publish_to else None)
+            recorded = recorded_curves(Path(spec.curves_to) if spec.curves_to else None)
+            kind = TrainingJobs(publish_to=Path(spec.publish_to) if spec.publish_to else None,
+                                recorded=frozenset(recorded["job_id"]) if recorded is not None else frozenset())
         else:
             spec = one_job_matrix(stage=stage, algorithm=algo, method=method, seed=seed, steps=steps,
                                   episode_s=episode_s, warmup_s=warmup_s)
             out_dir = out if out is not None else Path("policies") / spec.expanded_lines()[0].method
-            kind = TrainingJobs(single_folder=True)
+            kind, recorded = TrainingJobs(single_folder=True), None
         job_list = expand_training(spec, trustmarl_cli.__version__)
         check_learner_overrides(job_list)
         if dry_run:
@@ -427,7 +429,7 @@ def train(
             ensure_writable(Path(spec.curves_to).parent)
         # A matrix's curves are rewritten after every finished training: a figure that spans sessions is
         # shipped as far as it got, whenever the command stops.
-        write_curves = ((lambda: _write_matrix_curves(job_list, kind, out_dir, spec.curves_to))
+        write_curves = ((lambda: _write_matrix_curves(job_list, kind, out_dir, spec.curves_to, recorded))
                         if matrix is not None else None)
         try:
             summary = _train_with_progress(console, job_list, kind, out_dir, jobs or _default_workers(),
@@ -456,12 +458,13 @@ def train(
         raise typer.Exit(code=1)
 
 
-def _write_matrix_curves(job_list: list, kind, out_dir: Path, curves_to: str | None) -> str | None:
-    """One Parquet file of every finished training's curves, in the folder and at the matrix's `curves_to`;
-    the line saying so, or None while no training is finished."""
+def _write_matrix_curves(job_list: list, kind, out_dir: Path, curves_to: str | None, recorded) -> str | None:
+    """One Parquet file of every finished training's curves (trained in the folder, or already in `curves_to`
+    when the run began), in the folder and at the matrix's `curves_to`; the line saying so, or None while no
+    training is finished."""
     from trustmarl_cli.train.jobs import CURVES_FILE, finished_curves, write_curves
 
-    curves = finished_curves(out_dir, job_list, kind)
+    curves = finished_curves(out_dir, job_list, kind, recorded)
     if curves is None:
         return None
     targets = [out_dir / CURVES_FILE, *([Path(curves_to)] if curves_to else [])]
@@ -483,7 +486,8 @@ def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> 
         except TrustmarlError:  # an unreadable progress file: the run records it as the job's failure
             progress, state = None, "unreadable"
         else:
-            state = "finished" if done else ("started" if progress is not None else "to run")
+            state = (("finished" if kind.trained_here(out_dir, job) else "in curves_to") if done
+                     else ("started" if progress is not None else "to run"))
         table.add_row(job.job_id, job.method, job.algorithm, str(job.seed), job.stage, str(job.steps), state,
                       str(progress.total_episodes if progress is not None else 0))
     console.print(table)

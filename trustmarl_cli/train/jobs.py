@@ -14,7 +14,11 @@ training matrix's folder DIR:
 --method ...` shortcut, so `policies/<method>/policy.pt` stays where the
 controllers load it). A job is finished when its `job.json` names it and its
 progress lists every stage it asks for; an unfinished one resumes from its last
-checkpoint, so a rerun of the matrix never redoes finished work.
+checkpoint, so a rerun of the matrix never redoes finished work. A matrix with `curves_to`
+also counts as finished the jobs whose curves that file already holds (`recorded_curves`):
+only finished trainings are ever written there, so a fresh clone that resumes a shipped figure
+trains only the seeds the figure lacks (unless the matrix publishes policies, which need the
+training's own files).
 """
 
 from __future__ import annotations
@@ -24,9 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
+from pyarrow import ArrowException
 from pydantic import ValidationError
 
-from trustmarl_cli.errors import CheckpointError, SpecError
+from trustmarl_cli.errors import CheckpointError, ResultsError, SpecError, first_line
 from trustmarl_cli.files import atomic_write, remove_temps
 from trustmarl_cli.spec.training import TrainingEpisodeSpec, TrainJobSpec, TrainLine, TrainMatrixSpec, stages_to_train
 from trustmarl_cli.train.curriculum import Progress, TrainingRun, read_progress, train, written_files
@@ -64,6 +69,7 @@ class TrainingJobs:
 
     single_folder: bool = False  # the one job trains in the results folder itself
     publish_to: Path | None = None  # copy each finished job's PUBLISHED files to <publish_to>/<method>/
+    recorded: frozenset[str] = frozenset()  # job ids whose curves the matrix's curves_to already holds
 
     def folder(self, out_dir: Path, job: TrainJobSpec) -> Path:
         return Path(out_dir) if self.single_folder else job_dir(out_dir, job)
@@ -73,6 +79,10 @@ class TrainingJobs:
         return read_progress(self.folder(out_dir, job) / "progress.json")
 
     def is_finished(self, out_dir: Path, job: TrainJobSpec) -> bool:
+        return self.trained_here(out_dir, job) or (job.job_id in self.recorded and self.publish_to is None)
+
+    def trained_here(self, out_dir: Path, job: TrainJobSpec) -> bool:
+        """Finished in its own folder, with its policy and curves there."""
         folder = self.folder(out_dir, job)
         try:
             recorded = json.loads((folder / JOB_FILE).read_text())["job_id"]
@@ -154,12 +164,37 @@ def check_learner_overrides(jobs: list[TrainJobSpec]) -> None:
             raise SpecError(f"learner: {names}: out of range (learn/config.py LearnerConfig)") from None
 
 
-def finished_curves(out_dir: Path, jobs: list[TrainJobSpec], kind: TrainingJobs) -> pd.DataFrame | None:
-    """The `training.parquet` rows of every finished job, in job order (a column one algorithm lacks, such as
-    MAPPO's clip fraction, is null in the others' rows); None when none is finished. Every row names its
-    job (`job_id`, `method`, `algorithm`, `seed`), so the one frame is a whole figure's curves."""
-    frames = [pd.read_parquet(kind.folder(out_dir, job) / "training.parquet")
-              for job in jobs if kind.is_finished(out_dir, job)]
+def recorded_curves(path: Path | None) -> pd.DataFrame | None:
+    """The curves a matrix's `curves_to` file already holds, or None when there is no such file.
+
+    ResultsError (one line naming the file) when it is not a readable curves file: the run stops before
+    it trains anything, and the file is left as it is."""
+    if path is None or not Path(path).exists():
+        return None
+    try:
+        curves = pd.read_parquet(path)
+    except (OSError, ValueError, ArrowException) as exc:
+        raise ResultsError(f"curves_to: {path} is not a readable Parquet file ({first_line(exc)}); move it away "
+                           "or fix it, it is not overwritten") from None
+    if "job_id" not in curves.columns:
+        raise ResultsError(f"curves_to: {path} has no job_id column, so it is not a training matrix's curves; "
+                              "move it away, it is not overwritten")
+    return curves
+
+
+def finished_curves(out_dir: Path, jobs: list[TrainJobSpec], kind: TrainingJobs,
+                    recorded: pd.DataFrame | None = None) -> pd.DataFrame | None:
+    """The curves of every finished job, in job order: its folder's `training.parquet`, or for a job finished
+    only in `recorded` (the matrix's curves_to as it was), that file's rows. A column one algorithm lacks,
+    such as MAPPO's clip fraction, is null in the others' rows; None when none is finished. Every row names
+    its job (`job_id`, `method`, `algorithm`, `seed`), so the one frame is a whole figure's curves. Rows of
+    `recorded` whose job is not in the matrix (another code version, a seed taken out) are not kept."""
+    frames = []
+    for job in jobs:
+        if kind.trained_here(out_dir, job):
+            frames.append(pd.read_parquet(kind.folder(out_dir, job) / "training.parquet"))
+        elif recorded is not None and job.job_id in kind.recorded:
+            frames.append(recorded[recorded["job_id"] == job.job_id])
     return pd.concat(frames, ignore_index=True) if frames else None
 
 
