@@ -178,7 +178,7 @@ def recorded_curves(path: Path | None) -> pd.DataFrame | None:
                            "or fix it, it is not overwritten") from None
     if "job_id" not in curves.columns:
         raise ResultsError(f"curves_to: {path} has no job_id column, so it is not a training matrix's curves; "
-                              "move it away, it is not overwritten")
+                           "move it away, it is not overwritten")
     return curves
 
 
