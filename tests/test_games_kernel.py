@@ -143,12 +143,16 @@ def test_fused_play_games_equals_the_reference(step):
     n = state.road.x.size
     got_accel, want_accel = accel.copy(), accel.copy()
     got_lateral, want_lateral = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8)
-    want = play_games(state, cav_index, episode, want_accel, want_lateral, trust, followers_respond=followers_respond)
+    got_plan, want_plan = np.full(n, np.nan), np.full(n, np.nan)
+    want = play_games(state, cav_index, episode, want_accel, want_lateral, trust, followers_respond=followers_respond,
+                      follower_plan=want_plan)
     got = play_games_fused(state, cav_index, episode, got_accel, got_lateral, trust,
-                           followers_respond=followers_respond)
+                           followers_respond=followers_respond, follower_plan=got_plan)
     assert got == want
     _assert_identical(got_accel, want_accel)
     _assert_identical(got_lateral, want_lateral)
+    _assert_identical(got_plan, want_plan)
+    assert not (~np.isnan(want_plan) & ~state.is_cav).any()  # games ask only CAV followers
     # what the examples exercise (pytest --hypothesis-show-statistics)
     games = find_lane_change_games(state, cav_index, episode.game)
     egos = 0 if games is None else games.ego.size

@@ -216,6 +216,25 @@ def test_an_unreadable_curves_to_stops_the_run_before_training_and_is_left_as_it
     assert shipped.read_bytes() == b"not parquet at all" and not (tmp_path / "out").exists()
 
 
+def test_curves_of_another_code_version_stop_the_run_and_are_kept(two_jobs, tmp_path):
+    """A version bump changes every job id: the shipped figure's rows are not jobs of the matrix any more, and a
+    run would drop them at its first rewrite."""
+    matrix, out = two_jobs
+    shipped = tmp_path / "figure.parquet"
+    older = pd.read_parquet(out / "curves.parquet")
+    older["job_id"] = older["job_id"].str[::-1]  # as the same trainings under another code version
+    older.to_parquet(shipped, index=False)
+    before = shipped.read_bytes()
+    with_target = tmp_path / "two.yaml"
+    with_target.write_text(matrix.read_text() + f"curves_to: {shipped}\n")
+    for extra in ((), ("--dry-run",)):
+        result = _cli("train", str(with_target), "--out", str(tmp_path / "out"), *extra)
+        assert result.exit_code == 4, result.output
+        assert "curves_to" in result.output and "not jobs of this matrix" in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert shipped.read_bytes() == before and not (tmp_path / "out").exists()
+
+
 def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):
     _, out = two_jobs
     result = _cli("report", str(out), "--out", str(tmp_path / "report"))

@@ -18,6 +18,7 @@ from trustmarl_cli.trust import (
     delta_cut_in,
     delta_leader_brake,
     delta_target_follower,
+    kept_plan,
     efficiency_reward,
     mean_neighbour_trust,
     observe_interactions,
@@ -95,6 +96,27 @@ def test_delta_target_follower_yield_or_steady_long_gap_is_cooperative():
     # yields; keeps a long gap; long but shrinking; holds a short one; not interacting; drove past i
     np.testing.assert_array_equal(delta[[0, 1, 2, 3, 5]], [1, 1, 0, 0, 0])
     assert np.isnan(delta[4])
+
+
+def test_a_follower_with_a_game_plan_is_judged_by_whether_it_kept_it():
+    # a CAV follower at 29.8 m/s passes a slow merger 20 m ahead whose game asked it to keep its speed
+    # (plan 0): kept (0.0, 0.05 within the 0.1 margin) is δ = 1 even though the gap shrinks; accelerating
+    # past the plan is δ = 0; a gap creation (-1.5) not followed is δ = 0; accelerate (+inf) always kept;
+    # no plan (NaN): the gap rule, under which driving past the merger is δ = 0
+    n = 6
+    accel = np.array([0.0, 0.05, 0.5, -0.5, 0.8, 0.0])
+    plan = np.array([0.0, 0.0, 0.0, -1.5, np.inf, np.nan])
+    gap_now, gap_before, speed = np.full(n, 20.0), np.full(n, 30.0), np.full(n, 29.8)
+    delta = delta_target_follower(accel, np.zeros(n), gap_now, gap_before, speed, EVIDENCE, plan)
+    np.testing.assert_array_equal(delta, [1, 1, 0, 0, 1, 0])
+    np.testing.assert_array_equal(kept_plan(accel[:5], plan[:5], EVIDENCE), [True, True, False, False, True])
+    # the 0.4.3 reading ignores the plan; a follower beyond the relevant time gap gives no evidence either way
+    by_gap = EVIDENCE.model_copy(update={"planned_followers": "by-gap"})
+    np.testing.assert_array_equal(delta_target_follower(accel, np.zeros(n), gap_now, gap_before, speed, by_gap, plan),
+                                  [0, 0, 0, 1, 0, 0])  # only the one slowing 0.5 below nominal yields
+    far = delta_target_follower(np.zeros(1), np.zeros(1), np.array([150.0]), np.array([150.0]), np.array([29.8]),
+                                EVIDENCE, np.array([0.0]))
+    assert np.isnan(far[0])
 
 
 def test_delta_cut_in_judges_the_gap_left_not_the_closing_speed():

@@ -26,7 +26,8 @@ EVIDENCE = (
     TrustEvidenceSpec(),
     # every margin at its lower bound, so that equalities sit on the thresholds
     TrustEvidenceSpec(yield_margin_mps2=0.0, gap_tolerance_m=0.0, nominal_brake_margin_mps2=0.0,
-                      reason_brake_mps2=0.0, min_judge_speed_mps=0.0),
+                      reason_brake_mps2=0.0, min_judge_speed_mps=0.0, plan_margin_mps2=0.0),
+    TrustEvidenceSpec(planned_followers="by-gap"),  # the 0.4.3 reading: plans are not looked at
 )
 
 
@@ -78,7 +79,11 @@ def observer_steps(draw):
                      for f in follower], dtype=np.int64)
     gap = np.array([_near(draw, float(road.x[c] - road.length[c] - road.x[f]) if c >= 0 and f >= 0 else 10.0,
                           (0.5, -0.5, 3.0)) for c, f in zip(cav, follower)], dtype=float)
-    intents = Intents(cav, follower, gap, lane)
+    # the follower's game plan: none, keep (0), a gap creation's braking, accelerate (+inf), or the
+    # follower's own acceleration (on the plan_margin threshold)
+    plan = np.array([draw(st.sampled_from([np.nan, np.nan, 0.0, -1.5, np.inf]
+                                          + ([float(accel_now[f])] if f >= 0 else []))) for f in follower])
+    intents = Intents(cav, follower, gap, lane, plan)
     scan_range = draw(st.sampled_from([100.0, 30.0]))
     return (time_s, road, human, accel_now, is_cav, slots, previous, intents, scan_range,
             draw(st.sampled_from(EVIDENCE)))

@@ -398,7 +398,13 @@ def train(
     from trustmarl_cli.plan.training import expand_training
     from trustmarl_cli.run.store import ensure_writable
     from trustmarl_cli.spec.load import load_training_matrix
-    from trustmarl_cli.train.jobs import TrainingJobs, check_learner_overrides, one_job_matrix, recorded_curves
+    from trustmarl_cli.train.jobs import (
+        TrainingJobs,
+        check_learner_overrides,
+        check_recorded_jobs,
+        one_job_matrix,
+        recorded_curves,
+    )
 
     console = Console()
     shortcut = {"--stage": stage, "--algo": algo, "--method": method, "--seed": seed, "--steps": steps,
@@ -421,6 +427,8 @@ def train(
             kind, recorded = TrainingJobs(single_folder=True), None
         job_list = expand_training(spec, trustmarl_cli.__version__)
         check_learner_overrides(job_list)
+        check_recorded_jobs(recorded, job_list, Path(spec.curves_to) if matrix is not None and spec.curves_to
+                            else None)
         if dry_run:
             _training_dry_run(console, job_list, kind, out_dir)
             return

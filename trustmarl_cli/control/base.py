@@ -52,6 +52,10 @@ class Actions:
     # controller's interval, reaching it at the interval's last step (the learned methods; the stepper's
     # `_Ramp`, docs/decisions/learning.md 'Decision rate'); False: held for the interval.
     ramp: bool = False
+    # What this step's lane-change games asked of each CAV as a target-lane follower (Table 1's response:
+    # keep 0, a gap creation's braking, +inf no bound) [m/s^2]; NaN where no game asked it anything, None:
+    # no game. The trust observer judges the CAV by it (`trust.evidence.kept_plan`, Eq 18).
+    follower_plan: np.ndarray | None = None
 
 
 class Controller(Protocol):

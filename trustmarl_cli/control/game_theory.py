@@ -46,6 +46,7 @@ class GameTheoryController:
         accel = state.human.accel_override.copy()  # IDM, and nominal yielding to merging humans
         lateral = np.zeros(state.road.x.size, dtype=np.int8)  # every CAV lane change goes through a game
         # typed by the partner, no trust; = lane_change_games.play_games, batched for speed
-        played = play_games_fused(state, cav_index, self.params, accel, lateral)
+        follower_plan = np.full(accel.size, np.nan)
+        played = play_games_fused(state, cav_index, self.params, accel, lateral, follower_plan=follower_plan)
         return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
-                       n_cooperative_games=played.n_cooperative)
+                       n_cooperative_games=played.n_cooperative, follower_plan=follower_plan[cav_index])

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trustmarl_cli.control.base import TrafficState
-from trustmarl_cli.control.lane_change_games import GameCounts
+from trustmarl_cli.control.lane_change_games import GameCounts, note_follower_plans
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.game import ACCELERATE, CHANGE_LANE, DECELERATE, EGO_CHANGE, KEEP, LaneChangeSituation
 from trustmarl_cli.game.kernel import solve_lane_change_games_fused
@@ -58,12 +58,15 @@ class SolvedGames:
 
 
 def play_games_fused(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams, accel: np.ndarray,
-                     lateral: np.ndarray, trust=None, *, followers_respond: bool = True) -> GameCounts:
-    """`lane_change_games.play_games` in one pass: the same `accel`, `lateral` and counts, bit for bit."""
+                     lateral: np.ndarray, trust=None, *, followers_respond: bool = True,
+                     follower_plan: np.ndarray | None = None) -> GameCounts:
+    """`lane_change_games.play_games` in one pass: the same `accel`, `lateral`, `follower_plan` and counts, bit
+    for bit."""
     solved = solve_games_fused(state, cav_index, params, trust)
     if solved is None:
         return GameCounts(0, 0)
-    return apply_games_fused(state, solved, params, accel, lateral, followers_respond=followers_respond)
+    return apply_games_fused(state, solved, params, accel, lateral, followers_respond=followers_respond,
+                             follower_plan=follower_plan)
 
 
 def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams,
@@ -154,12 +157,14 @@ def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episod
 
 def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeParams, accel: np.ndarray,
                       lateral: np.ndarray, *, followers_respond: bool = True,
-                      egos: np.ndarray | None = None, plans: np.ndarray | None = None) -> GameCounts:
+                      egos: np.ndarray | None = None, plans: np.ndarray | None = None,
+                      follower_plan: np.ndarray | None = None) -> GameCounts:
     """Apply solved games into `accel` and `lateral` (`apply_ego_decisions`, `apply_follower_responses`) and
     count them (`game_counts`). `egos` (bool per solved ego): apply and count only those games, with the
     result `play_games_fused` gives when those egos alone play (None: all). `plans` (bool per solved ego):
     only those games send their planned accelerations, the ego's and its CAV follower's response; the
-    others only decide the ego's lane change (None: all; the learned gate, control/learned.py)."""
+    others only decide the ego's lane change (None: all; the learned gate, control/learned.py). `follower_plan`
+    (per vehicle, or None): what the games asked of each responding follower (`note_follower_plans`)."""
     setup = params.game
     n = state.road.x.size
     decision = solved.decision
@@ -210,6 +215,8 @@ def apply_games_fused(state: TrafficState, solved: SolvedGames, params: EpisodeP
         moves &= lateral[f] == 0
         lateral[f[moves]] = away[f[moves]]
         accel[f[response == ACCELERATE]] = np.nan  # SUMO's IDM, overriding any yielding of the base behaviour
+        if follower_plan is not None:
+            note_follower_plans(f, response, want, follower_plan)
         cautious = ~np.isnan(want)
         if cautious.any():
             floor = np.full(n, np.inf)

@@ -222,8 +222,10 @@ def _gap_creation(state: TrafficState, follower: np.ndarray, ego: np.ndarray, ma
 
 
 def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decision: GameDecision, setup: GameSetup,
-                             accel: np.ndarray, lateral: np.ndarray) -> None:
-    """CAV followers carry out their game response (Table 1 rows); several games: the most cautious one."""
+                             accel: np.ndarray, lateral: np.ndarray, follower_plan: np.ndarray | None = None) -> None:
+    """CAV followers carry out their game response (Table 1 rows); several games: the most cautious one.
+
+    `follower_plan` (per vehicle, updated in place where not None): `note_follower_plans`."""
     mine = games.has_partner & state.is_cav[np.maximum(games.follower, 0)]
     if not mine.any():
         return
@@ -243,12 +245,28 @@ def apply_follower_responses(state: TrafficState, games: LaneChangeGames, decisi
         lateral[fm[feasible]] = away[feasible]
     # ACCELERATE leaves SUMO's IDM in charge (NaN), overriding any yielding of the base behaviour
     accel[f[response == ACCELERATE]] = np.nan
+    if follower_plan is not None:
+        note_follower_plans(f, response, want, follower_plan)
     cautious = ~np.isnan(want)
     if cautious.any():
         floor = np.full(road.x.size, np.inf)
         np.minimum.at(floor, f[cautious], want[cautious])
         hit = np.isfinite(floor)
         accel[hit] = np.fmin(accel[hit], floor[hit])
+
+
+def note_follower_plans(follower: np.ndarray, response: np.ndarray, want: np.ndarray,
+                        follower_plan: np.ndarray) -> None:
+    """The acceleration each responding CAV follower's games asked of it, into `follower_plan` (per vehicle, NaN:
+    no game asked anything; several games: the most cautious) [m/s^2]: keep 0 (Table 1: hold the speed),
+    decelerate and change lane the gap creation's braking where it binds, else (and accelerate) +inf, no bound.
+    The trust observer judges the follower by it (`trust.evidence.kept_plan`, Eq 18)."""
+    plan = np.where(response == KEEP, 0.0, np.where(np.isnan(want), np.inf, want))
+    floor = np.full(follower_plan.size, np.inf)
+    np.minimum.at(floor, follower, plan)
+    asked = np.zeros(follower_plan.size, dtype=bool)
+    asked[follower] = True
+    follower_plan[asked] = np.fmin(follower_plan[asked], floor[asked])
 
 
 def game_counts(games: LaneChangeGames | None, decision: GameDecision | None) -> tuple[int, int]:
@@ -267,14 +285,16 @@ class GameCounts(NamedTuple):
 
 
 def play_games(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams, accel: np.ndarray,
-               lateral: np.ndarray, trust=None, *, followers_respond: bool = True) -> GameCounts:
+               lateral: np.ndarray, trust=None, *, followers_respond: bool = True,
+               follower_plan: np.ndarray | None = None) -> GameCounts:
     """The games of one step, played into `accel` and `lateral` (one row per vehicle, updated in place).
 
     1. `find_lane_change_games` among `cav_index` (egos, and their partners within d_s);
     2. `solve_games`, typed by `trust` (Eq 19) or, without it, by the partner alone;
     3. `apply_ego_decisions`: the egos' lane changes and planned accelerations;
     4. `apply_follower_responses`: the CAV followers' Table 1 responses, unless `followers_respond`
-       is False (`LateralGate.recommend` reads only the egos' lateral codes);
+       is False (`LateralGate.recommend` reads only the egos' lateral codes); `follower_plan` (per vehicle,
+       NaN-filled by the caller, or None) receives what the games asked of each follower (`note_follower_plans`);
     5. `game_counts`: games played and cooperative ones (Eqs 20-21).
     """
     games = find_lane_change_games(state, cav_index, params.game)
@@ -283,5 +303,5 @@ def play_games(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams
         decision = solve_games(state, games, params, trust)
         apply_ego_decisions(state, games, decision, params.game, accel, lateral)
         if followers_respond:
-            apply_follower_responses(state, games, decision, params.game, accel, lateral)
+            apply_follower_responses(state, games, decision, params.game, accel, lateral, follower_plan)
     return GameCounts(*game_counts(games, decision))

@@ -214,23 +214,29 @@ class LateralGate:
         merging = (road.lane == ACCEL_LANE) & lane_change_allowed(road, LEFT)
         want[cav_index] = np.where(merging[cav_index], LEFT, want[cav_index])
         plan = np.full(n, np.nan)  # the games' planned accelerations; NaN: no plan, the policy's runs
+        follower_plan = None
         n_games = n_coop = 0
         if self.method.uses_game:
             in_game, with_plans = self._games_of(state, cav_index, want, merging)
             egos, free = cav_index[in_game], cav_index[~in_game]
             # Margins first: a CAV follower's game response (move away) then never overrides its own change.
             lateral[free] = np.where(self._margins_hold(state, free, want[free]), want[free], 0)
-            n_games, n_coop = self._play(state, cav_index, egos, cav_index[with_plans], want, plan, lateral)
+            follower_plan = np.full(n, np.nan)
+            n_games, n_coop = self._play(state, cav_index, egos, cav_index[with_plans], want, plan, lateral,
+                                         follower_plan)
+            follower_plan = follower_plan[cav_index]
         else:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]
         self._hold_cap(slots, cap)
         return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
-                       n_cooperative_games=n_coop, proposed_accel=accel, ramp=True)
+                       n_cooperative_games=n_coop, proposed_accel=accel, ramp=True, follower_plan=follower_plan)
 
     def _play(self, state: TrafficState, cav_index: np.ndarray, egos: np.ndarray, planners: np.ndarray,
-              want: np.ndarray, plan: np.ndarray, lateral: np.ndarray) -> tuple[int, int]:
-        """The games of `egos` with their proposals `want`, into `plan` and `lateral`: (games, cooperative ones).
+              want: np.ndarray, plan: np.ndarray, lateral: np.ndarray,
+              follower_plan: np.ndarray | None = None) -> tuple[int, int]:
+        """The games of `egos` with their proposals `want`, into `plan`, `lateral` and `follower_plan` (what the
+        planners' games asked of their CAV followers, `Actions.follower_plan`): (games, cooperative ones).
         Only the games of `planners` (a subset of `egos`) send their planned accelerations (the ego's plan and
         its CAV follower's response); the others only approve or refuse the change.
 
@@ -248,7 +254,7 @@ class LateralGate:
         if solved is None:
             return 0, 0
         return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=np.isin(solved.ego, egos),
-                                       plans=np.isin(solved.ego, planners)))
+                                       plans=np.isin(solved.ego, planners), follower_plan=follower_plan))
 
     def _games_of(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
                   merging: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

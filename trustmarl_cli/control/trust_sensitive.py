@@ -72,9 +72,10 @@ class TrustSensitiveController:
         self._keep_distance(state, trust, cav_index, accel, p.scan_range_m)
         self._yield_to_mergers(state, trust, cav_index, accel)
         # typed by trust (Eq 19); = lane_change_games.play_games, batched for speed
-        played = play_games_fused(state, cav_index, self.params, accel, lateral, trust)
+        follower_plan = np.full(accel.size, np.nan)
+        played = play_games_fused(state, cav_index, self.params, accel, lateral, trust, follower_plan=follower_plan)
         return Actions(accel=accel[cav_index], lateral=lateral[cav_index], n_games=played.n_games,
-                       n_cooperative_games=played.n_cooperative)
+                       n_cooperative_games=played.n_cooperative, follower_plan=follower_plan[cav_index])
 
     @staticmethod
     def _keep_distance(state: TrafficState, trust, cav_index: np.ndarray, accel: np.ndarray,

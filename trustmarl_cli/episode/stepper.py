@@ -471,15 +471,18 @@ class EpisodeStepper:
             self._apply_between(pending, cav_index, actions, ramp)
             return
         lateral, accel = human.lateral.copy(), human.accel_override.copy()
-        ramp_rows = None
+        ramp_rows = follower_plan = None
         if actions is not None and cav_index.size:
             lateral[cav_index] = actions.lateral
             accel[cav_index] = actions.accel
+            if actions.follower_plan is not None:
+                follower_plan = np.full(lateral.size, np.nan)
+                follower_plan[cav_index] = actions.follower_plan
             self.totals.add_games(self.time_s, actions.n_games, actions.n_cooperative_games)
             if ramp is not None:
                 ramp_rows = np.zeros(lateral.size, dtype=bool)
                 ramp_rows[cav_index] = ramp
-        self.observer.note_intents(state.road, state.is_cav, state.slot, lateral)
+        self.observer.note_intents(state.road, state.is_cav, state.slot, lateral, follower_plan)
         self._command(pending, np.arange(lateral.size), lateral, accel, ramp_rows)
 
     def _apply_between(self, pending: _Decision, cav_index: np.ndarray, actions: Actions | None,

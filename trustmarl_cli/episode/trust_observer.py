@@ -132,7 +132,8 @@ class TrustObserver:
             return TrustObservation.empty(n, view)
         intents = self._intents
         self._local[slots] = np.arange(n)
-        watching = Intents(self._local[intents.cav], self._local[intents.follower], intents.gap_m, intents.lane)
+        watching = Intents(self._local[intents.cav], self._local[intents.follower], intents.gap_m, intents.lane,
+                           intents.plan_mps2)
         self._local[slots] = -1  # only this step's vehicles are ever mapped
         found = role_evidence_fused(time_s, road, human, accel_now, is_cav, slots, self._previous, watching,
                                     self.params.scan_range_m, self.evidence)  # = role_evidence, fused for speed
@@ -166,11 +167,14 @@ class TrustObserver:
         previous.time_s = time_s
 
     # ------------------------------------------------------------------ after the controller acted
-    def note_intents(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, lateral: np.ndarray) -> None:
+    def note_intents(self, road: RoadState, is_cav: np.ndarray, slots: np.ndarray, lateral: np.ndarray,
+                     follower_plan: np.ndarray | None = None) -> None:
         """Remember which CAVs try to enter a lane, and their follower there within the scan range.
 
         A CAV tries when it is on (or MERGER_APPROACH_M before) the acceleration lane, or when it was
-        commanded to change (lateral != 0). The pair is judged at the next step.
+        commanded to change (lateral != 0). `follower_plan` (per vehicle, `Actions.follower_plan`; None: no
+        game planned for anyone) is the acceleration a game asked of each vehicle as a target-lane follower
+        [m/s^2], NaN where none. The pair is judged at the next step.
         """
         merging = is_cav & (road.lane == ACCEL_LANE) & (road.x >= road.merge_start_x - MERGER_APPROACH_M)
         direction = np.where(merging, LEFT, np.where(is_cav, lateral, 0)).astype(np.int64)
@@ -181,5 +185,6 @@ class TrustObserver:
         target = road.index.neighbors(road.lane + direction)
         f = target.follower[wants]
         ok = (f >= 0) & (target.follower_gap[wants] <= self.params.scan_range_m)
-        w = wants[ok]
-        self._intents = Intents(slots[w], slots[f[ok]], target.follower_gap[w], road.lane[w] + direction[w])
+        w, f = wants[ok], f[ok]
+        plan = np.full(f.size, np.nan) if follower_plan is None else follower_plan[f]
+        self._intents = Intents(slots[w], slots[f], target.follower_gap[w], road.lane[w] + direction[w], plan)

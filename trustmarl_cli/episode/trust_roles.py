@@ -45,11 +45,12 @@ class Intents:
     follower: np.ndarray
     gap_m: np.ndarray  # bumper gap from the follower to the CAV when noted [m]
     lane: np.ndarray  # the corridor lane the CAV tried to enter
+    plan_mps2: np.ndarray  # the follower's acceleration planned by a game when noted [m/s^2]; NaN: none
 
     @staticmethod
     def none() -> Intents:
         empty = np.zeros(0, dtype=np.int64)
-        return Intents(empty, empty, np.zeros(0), empty)
+        return Intents(empty, empty, np.zeros(0), empty, np.zeros(0))
 
 
 @dataclass
@@ -104,11 +105,12 @@ def target_followers(road: RoadState, accel_now: np.ndarray, nominal: np.ndarray
     i, j = intents.cav, intents.follower
     present = (i >= 0) & (j >= 0)
     i, j, gap_before, lane = i[present], j[present], intents.gap_m[present], intents.lane[present]
+    plan = intents.plan_mps2[present]
     # Judging stops once i is in the lane, and there is nothing to judge once j has left it.
     still = (road.lane[i] != lane) & (road.lane[j] == lane)
-    i, j, gap_before = i[still], j[still], gap_before[still]
+    i, j, gap_before, plan = i[still], j[still], gap_before[still], plan[still]
     gap_now = road.x[i] - road.length[i] - road.x[j]
-    delta = delta_target_follower(accel_now[j], nominal[j], gap_now, gap_before, road.speed[j], evidence)
+    delta = delta_target_follower(accel_now[j], nominal[j], gap_now, gap_before, road.speed[j], evidence, plan)
     return i, j, np.full(i.size, TARGET_FOLLOWER), delta
 
 

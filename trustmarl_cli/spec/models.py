@@ -127,6 +127,18 @@ class TrustEvidenceSpec(_Frozen):
     gap_tolerance_m: float = Field(
         0.5, ge=0.0, le=10.0, description="a gap that shrinks by at most this over a judging period 'does not shrink' [m]"
     )
+    planned_followers: Literal["by-plan", "by-gap"] = Field(
+        "by-plan",
+        description="target-lane follower that a lane-change game asked to keep its speed or open a gap (a CAV): "
+        "by-plan: δ = 1 when it kept the plan (0.4.4); by-gap: judged as any follower, by yielding or a courteous "
+        "gap that does not shrink (0.4.3; a follower that kept a 'keep' plan and drove past a slow merger was "
+        "δ = 0). docs/decisions/trust_integration.md, 'Followers with a game plan'",
+    )
+    plan_margin_mps2: float = Field(
+        0.1, ge=0.0, le=3.0,
+        description="by-plan: a realised acceleration at most this above the planned one keeps the plan "
+        "(shield_share's tolerance) [m/s^2]",
+    )
     relevant_time_gap_s: float = Field(
         3.0, gt=0.0, le=20.0,
         description="a follower farther back than this time gap is not interacting: no evidence [s]",

@@ -182,13 +182,27 @@ def recorded_curves(path: Path | None) -> pd.DataFrame | None:
     return curves
 
 
+def check_recorded_jobs(recorded: pd.DataFrame | None, jobs: list[TrainJobSpec], path: Path | None) -> None:
+    """ResultsError (one line naming `curves_to`) when that file holds curves of trainings that are not jobs of
+    this matrix (another code version, a seed or line taken out): the next rewrite would drop them, so the run
+    stops before it trains and the file is left as it is."""
+    if recorded is None:
+        return
+    foreign = sorted(set(recorded["job_id"]) - {job.job_id for job in jobs})
+    if foreign:
+        raise ResultsError(f"curves_to: {path} holds the curves of {len(foreign)} training(s) that are not jobs of "
+                           f"this matrix (another code version, or seeds or lines taken out; e.g. {foreign[0]}), "
+                           "which a run would drop: move the file away or point curves_to at a new file; it is "
+                           "not overwritten")
+
+
 def finished_curves(out_dir: Path, jobs: list[TrainJobSpec], kind: TrainingJobs,
                     recorded: pd.DataFrame | None = None) -> pd.DataFrame | None:
     """The curves of every finished job, in job order: its folder's `training.parquet`, or for a job finished
     only in `recorded` (the matrix's curves_to as it was), that file's rows. A column one algorithm lacks,
     such as MAPPO's clip fraction, is null in the others' rows; None when none is finished. Every row names
-    its job (`job_id`, `method`, `algorithm`, `seed`), so the one frame is a whole figure's curves. Rows of
-    `recorded` whose job is not in the matrix (another code version, a seed taken out) are not kept."""
+    its job (`job_id`, `method`, `algorithm`, `seed`), so the one frame is a whole figure's curves. A run never
+    starts with rows of `recorded` whose job is not in the matrix (`check_recorded_jobs`)."""
     frames = []
     for job in jobs:
         if kind.trained_here(out_dir, job):

@@ -32,12 +32,15 @@ def _closing_ttc(gap_m, follower_speed_mps, leader_speed_mps) -> np.ndarray:
 
 
 def delta_target_follower(accel_mps2, nominal_accel_mps2, gap_now_m, gap_before_m, follower_speed_mps,
-                          evidence: TrustEvidenceSpec) -> np.ndarray:
+                          evidence: TrustEvidenceSpec, plan_mps2=np.nan) -> np.ndarray:
     """j follows in the lane CAV i is trying to enter (i not yet in it).
 
     δ = 1 when j yields (its acceleration lies `yield_margin_mps2` below nominal IDM towards its own
     leader) or keeps a time gap of at least `courteous_time_gap_s` to i that does not shrink by more
     than `gap_tolerance_m` over the judging period; δ = 0 when it closes the gap or holds a short one.
+    A CAV follower that a lane-change game asked to keep its speed or open a gap (`plan_mps2`, the
+    acceleration its game planned for it; NaN: none) is judged by that plan instead when
+    `evidence.planned_followers` is 'by-plan' (`kept_plan`): i's goal in the game is the game's outcome.
     No evidence when j is farther back than `relevant_time_gap_s` (it does not interact yet).
     """
     accel = np.asarray(accel_mps2, dtype=float)
@@ -46,8 +49,18 @@ def delta_target_follower(accel_mps2, nominal_accel_mps2, gap_now_m, gap_before_
     not_shrinking = (np.asarray(gap_now_m, dtype=float) - np.asarray(gap_before_m, dtype=float)) >= (
         -evidence.gap_tolerance_m)
     room = yielded | ((time_gap >= evidence.courteous_time_gap_s) & not_shrinking)
+    plan = np.broadcast_to(np.asarray(plan_mps2, dtype=float), accel.shape)
+    if evidence.planned_followers == "by-plan":
+        room = np.where(np.isnan(plan), room, kept_plan(accel, plan, evidence))
     relevant = time_gap <= evidence.relevant_time_gap_s
     return np.where(relevant, room.astype(float), NO_EVIDENCE)
+
+
+def kept_plan(accel_mps2, plan_mps2, evidence: TrustEvidenceSpec) -> np.ndarray:
+    """Whether a follower kept the acceleration its game planned for it (Table 1's response): it accelerated
+    at most `plan_margin_mps2` above the plan (keep: 0; decelerate: the gap creation's braking; accelerate:
+    +inf, anything) [bool]."""
+    return np.asarray(accel_mps2, dtype=float) <= np.asarray(plan_mps2, dtype=float) + evidence.plan_margin_mps2
 
 
 def delta_cut_in(gap_m, cav_speed_mps, cutter_speed_mps, evidence: TrustEvidenceSpec) -> np.ndarray:
