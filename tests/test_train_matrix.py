@@ -191,6 +191,13 @@ def test_a_fresh_folder_resumes_a_shipped_figure_and_trains_only_the_jobs_it_lac
     assert result.exit_code == 0, result.output
     assert "0 done, 2 already finished" in result.output
     assert not list(fresh.rglob("policy.pt")) and pd.read_parquet(shipped).equals(whole)
+    # the dry run shows both as "in curves_to", with the episodes the shipped file holds for each
+    listing = CliRunner().invoke(app, ["train", str(with_target), "--out", str(fresh), "--dry-run"],
+                                 env={"COLUMNS": "250"}).output
+    for job in jobs:
+        row = next(line for line in listing.splitlines() if job.job_id in line)
+        cells = [cell.strip() for cell in row.split("│") if cell.strip()]
+        assert "in curves_to" in cells and int(cells[-1]) == int((whole.job_id == job.job_id).sum()) > 0
 
     # a figure that lacks the second job trains that one only, and keeps the first job's rows as shipped
     whole[whole.job_id == jobs[0].job_id].to_parquet(shipped, index=False)

@@ -430,7 +430,7 @@ def train(
         check_recorded_jobs(recorded, job_list, Path(spec.curves_to) if matrix is not None and spec.curves_to
                             else None)
         if dry_run:
-            _training_dry_run(console, job_list, kind, out_dir)
+            _training_dry_run(console, job_list, kind, out_dir, recorded)
             return
         ensure_writable(out_dir)
         if matrix is not None and spec.curves_to:
@@ -481,8 +481,10 @@ def _write_matrix_curves(job_list: list, kind, out_dir: Path, curves_to: str | N
             + ", ".join(str(t) for t in targets))
 
 
-def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> None:
+def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path, recorded=None) -> None:
+    """The jobs and their state; a job finished only in `curves_to` (`recorded`) counts that file's episodes."""
     table = Table(title=f"training jobs in {out_dir}")
+    shipped_episodes = recorded["job_id"].value_counts() if recorded is not None else {}
     for column in ("job_id", "method", "algorithm", "seed", "stage", "steps/stage", "state", "episodes"):
         table.add_column(column, no_wrap=True)
     finished = 0
@@ -496,8 +498,10 @@ def _training_dry_run(console: Console, job_list: list, kind, out_dir: Path) -> 
         else:
             state = (("finished" if kind.trained_here(out_dir, job) else "in curves_to") if done
                      else ("started" if progress is not None else "to run"))
+        episodes = (progress.total_episodes if progress is not None
+                    else int(shipped_episodes.get(job.job_id, 0)) if state == "in curves_to" else 0)
         table.add_row(job.job_id, job.method, job.algorithm, str(job.seed), job.stage, str(job.steps), state,
-                      str(progress.total_episodes if progress is not None else 0))
+                      str(episodes))
     console.print(table)
     console.print(f"{len(job_list)} trainings: {finished} finished, {len(job_list) - finished} to run or resume; "
                   "nothing run (dry run)", highlight=False, soft_wrap=True)
