@@ -427,8 +427,7 @@ def train(
             kind, recorded = TrainingJobs(single_folder=True), None
         job_list = expand_training(spec, trustmarl_cli.__version__)
         check_learner_overrides(job_list)
-        check_recorded_jobs(recorded, job_list, Path(spec.curves_to) if matrix is not None and spec.curves_to
-                            else None)
+        check_recorded_jobs(recorded, job_list, spec.curves_to)  # one-job matrices record nothing
         if dry_run:
             _training_dry_run(console, job_list, kind, out_dir, recorded)
             return

@@ -34,6 +34,7 @@ from trustmarl_cli.episode.trust_roles import (
 from trustmarl_cli.spec.models import TrustEvidenceSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
+from trustmarl_cli.trust.evidence import kept_plan
 from trustmarl_cli.trust.update import PairMemory, observe_interactions
 
 _BLOCK_ROLES = (TARGET_FOLLOWER, CUT_IN, CLOSE_FOLLOWER, LEADER_BRAKE)  # the role of each block of rows
@@ -91,9 +92,9 @@ def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, a
         yielded = accel_now[j] < nominal[j] - evidence.yield_margin_mps2
         not_shrinking = (gap_now - intents.gap_m) >= -evidence.gap_tolerance_m
         room = yielded | ((target_gap >= evidence.courteous_time_gap_s) & not_shrinking)
-        if evidence.planned_followers == "by-plan":  # a follower with a game plan: did it keep it (`kept_plan`)
+        if evidence.planned_followers == "by-plan":  # a follower with a game plan: did it keep it
             plan = intents.plan_mps2
-            room = np.where(np.isnan(plan), room, accel_now[j] <= plan + evidence.plan_margin_mps2)
+            room = np.where(np.isnan(plan), room, kept_plan(accel_now[j], plan, evidence))
 
         # cut_in (`delta_cut_in`): the leader within d_s is new and changed lanes since the last step.
         ahead = is_cav & has_leader & (own.leader_gap <= scan_range_m)

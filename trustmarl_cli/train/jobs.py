@@ -182,7 +182,7 @@ def recorded_curves(path: Path | None) -> pd.DataFrame | None:
     return curves
 
 
-def check_recorded_jobs(recorded: pd.DataFrame | None, jobs: list[TrainJobSpec], path: Path | None) -> None:
+def check_recorded_jobs(recorded: pd.DataFrame | None, jobs: list[TrainJobSpec], path: str | None) -> None:
     """ResultsError (one line naming `curves_to`) when that file holds curves of trainings that are not jobs of
     this matrix (another code version, a seed or line taken out): the next rewrite would drop them, so the run
     stops before it trains and the file is left as it is."""
