@@ -253,8 +253,9 @@ class LateralGate:
                                        self._trust(state))
         if solved is None:
             return 0, 0
-        return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=np.isin(solved.ego, egos),
-                                       plans=np.isin(solved.ego, planners), follower_plan=follower_plan))
+        n = plan.size
+        return tuple(apply_games_fused(state, solved, self.params, plan, lateral, egos=_member(solved.ego, egos, n),
+                                       plans=_member(solved.ego, planners, n), follower_plan=follower_plan))
 
     def _games_of(self, state: TrafficState, cav_index: np.ndarray, want: np.ndarray,
                   merging: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,6 +305,13 @@ class LateralGate:
         lanes = road.lane.copy()
         lanes[cav_index] = road.lane[cav_index] + direction
         return (direction != 0) & keeps_gaps(road, cav_index, road.index.neighbors(lanes))
+
+
+def _member(values: np.ndarray, of: np.ndarray, n: int) -> np.ndarray:
+    """np.isin(values, of) for vehicle indices below n, by one mask instead of a sort."""
+    mask = np.zeros(n, dtype=bool)
+    mask[of] = True
+    return mask[values]
 
 
 class LearnedController:

@@ -51,12 +51,13 @@ def _min_quadratic(c0, c1, c2, horizon, horizon_sq):
 
 @_jit
 def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own_gap_all, own_leader_v_all,
-                 mandatory_all, to_end_all, can_change_all, lane_end_all, trust_ij, trust_ji, type_w, cav, anchors,
-                 beta0, scalars, as_printed, motion, cells, lanes, flags, response):
-    """Eqs 19-23 for every pair into the output arrays (`kernel.solve_lane_change_games_fused` prepares them). Each sum adds in the reference's order (numpy's sum over Table 1's four rows
-    adds them one by one)."""
+                mandatory_all, to_end_all, can_change_all, lane_end_all, trust_ij, trust_ji, type_w, cav, anchors,
+                beta0, scalars, as_printed, motion, cells, lanes, flags, response):
+    """Eqs 19-23 for every pair into the output arrays (`kernel.solve_lane_change_games_fused` prepares them).
+    Each sum adds in the reference's order: numpy's sum over Table 1's four rows adds them one by one."""
     h, v_d, b_safe, scan, decel, accel_max = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
-    min_gap, t_gap, ttc, h_sq, lc_cost, urgency_range = scalars[6], scalars[7], scalars[8], scalars[9], scalars[10], scalars[11]
+    min_gap, t_gap, ttc, h_sq = scalars[6], scalars[7], scalars[8], scalars[9]
+    lc_cost, urgency_range = scalars[10], scalars[11]
     g_eff, g_comf, g_lc, g_mlc = scalars[12], scalars[13], scalars[14], scalars[15]
     alpha0_change, alpha0_keep, alpha1, alpha2 = scalars[16], scalars[17], scalars[18], scalars[19]
     beta1, beta2, tau = scalars[20], scalars[21], scalars[22]

@@ -62,6 +62,12 @@ class PairMemory:
         return self._table.shape[0]
 
     @property
+    def table(self) -> np.ndarray:
+        """The (capacity x capacity) table itself, NaN = never met, for compiled readers (`lookup`'s rule);
+        read-only to them: writes go through `write`."""
+        return self._table
+
+    @property
     def n_known(self) -> int:
         """Number of pairs with a remembered value [-]."""
         return int(np.count_nonzero(~np.isnan(self._table)))
