@@ -1,16 +1,18 @@
 """`lane_change_games.play_games` (find, solve, apply, count; Section 4.3), fused into one pass.
 
 Same equations, same results bit for bit (tests/test_games_kernel.py), far fewer
-numpy calls (docs/decisions/speed.md, 'The batched games'):
+numpy calls (docs/decisions/speed.md, 'The batched games' and 'The compiled games, rewards, roles and
+human model'):
 
-- one neighbour query (`LaneIndex.neighbors_of`) for the egos' target lanes and every vehicle's
-  other mainline lane (a follower's escape, Table 1's 'change lane'), instead of two queries over
+- one compiled pass (`games_loop.find_egos`) for the egos and one neighbour query
+  (`LaneIndex.neighbors_of`'s rule) for their target lanes and every vehicle's other mainline lane (a follower's escape, Table 1's 'change lane'), instead of two queries over
   every vehicle in `find_lane_change_games` and a third in `apply_follower_responses`: a follower's
   escape is read once and reused where it carries out 'change lane';
-- one IDM evaluation (Eqs 1-2, the nominal Table 2 driver) for all rows: the egos' and the escapes'
+- one numpy IDM evaluation (Eqs 1-2, the nominal Table 2 driver, numpy's power) for all rows: the egos' and the escapes'
   new followers (`keeps_gaps`, MOBIL's Eq 4) and each partner following its ego as a virtual
   leader (`_gap_creation`); `keeps_gaps` of the egos once, where the reference computes it twice
-  when the lane-end fallback is on;
+  when the lane-end fallback is on; one compiled pass (`games_loop.situations`) for `keeps_gaps`, the
+  partners within d_s and every pair's situation;
 - the trust look-ups T_ij and T_ji of all pairs in one `between` call, and all games of the step
   in one `game.kernel.solve_lane_change_games_fused` call;
 - masks instead of subsets: a value computed for a row it does not apply to is discarded by the
@@ -33,8 +35,7 @@ from trustmarl_cli.control.lane_change_games import GameCounts, note_follower_pl
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.game import ACCELERATE, CHANGE_LANE, DECELERATE, EGO_CHANGE, KEEP, LaneChangeSituation
 from trustmarl_cli.game.kernel import solve_lane_change_games_fused
-from trustmarl_cli.traffic import idm, mobil
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE
+from trustmarl_cli.traffic import idm
 
 
 @dataclass(frozen=True)
@@ -76,71 +77,45 @@ def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episod
     Each ego's game depends on the road and on that ego alone, so the games of a subset of these egos are
     these games' rows (`apply_games_fused(egos=...)`; tests/test_games_kernel.py checks it).
     """
+    from trustmarl_cli.control.games_loop import find_egos, situations  # numba, lazily: compiled once, cached
+
     road, setup = state.road, params.game
     n = road.x.size
-    lane, x, speed, length = road.lane, road.x, road.speed, road.length
-
-    # Egos (`find_lane_change_games`): mergers, ramp CAVs in the control zone upstream of the acceleration
-    # lane (mandatory, LEFT) and CAVs MOBIL wants to move (discretionary). On the acceleration lane,
-    # `lane_change_allowed(road, LEFT)` is x >= merge_start_x.
-    cav = np.zeros(n, dtype=bool)
-    cav[cav_index] = True
-    on_ramp = cav & (lane == ACCEL_LANE)
-    merging = on_ramp & (x >= road.merge_start_x)
-    approaching = on_ramp & (x >= road.merge_start_x - setup.control_zone_m) & (x < road.merge_start_x)
-    mandatory_all = merging | approaching
-    direction_all = np.where(mandatory_all, LEFT, np.where(cav, state.human.lateral, 0))
-    ego = np.flatnonzero(direction_all)
-    m = ego.size
+    index, scan = road.index, float(setup.params.scan_range_m)
+    ego, direction = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int8)
+    mandatory, can_change_now = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    away = np.empty(n, dtype=np.int64)
+    found, gaps = np.empty((2, 2 * n), dtype=np.int64), np.empty((2, 2 * n))  # leader, follower; their gaps [m]
+    rows = np.empty((3, 3 * n))  # IDM speed, gap, leader speed
+    m = find_egos(np.asarray(cav_index, dtype=np.int64), road.lane, road.x, road.speed, road.length,
+                  state.human.lateral, index.sorted_keys, index.sorted_lane, index.order, index.rank,
+                  float(road.merge_start_x), float(setup.control_zone_m), scan, ego, direction, mandatory,
+                  can_change_now, away, found, gaps, rows[0], rows[1], rows[2])
     if not m:
         return None
-    direction, mandatory, can_change_now = direction_all[ego], mandatory_all[ego], ~approaching[ego]
+    ego, direction, mandatory, can_change_now = ego[:m], direction[:m], mandatory[:m], can_change_now[:m]
+    # Eqs 1-2 (nominal) for 2m + n rows: each row's new follower behind it (`keeps_gaps`), then each partner
+    # behind its ego as a virtual leader (`_gap_creation`) [m/s^2]; numpy's power, as the reference's.
+    k = 2 * m + n
+    predicted = idm.idm_acceleration(rows[0, :k], rows[1, :k], rows[2, :k])
 
-    # One query: rows 0..m-1 the egos in their target lanes, rows m..m+n-1 every vehicle in its other
-    # mainline lane (`_follower_escape`: left from the right lane, else right; off the mainline it is
-    # masked out below).
-    away = np.where(lane == RIGHT_LANE, LEFT, RIGHT)
-    rows = np.concatenate([ego, np.arange(n)])
-    found = road.index.neighbors_of(rows, np.concatenate([lane[ego] + direction, lane + away]))
-    f = found.follower[:m]
-    near = (f >= 0) & (found.follower_gap[:m] <= setup.params.scan_range_m)  # a partner within d_s
-    follower = np.where(near, f, -1)
-    fs = np.maximum(follower, 0)
-    partner_cav = near & state.is_cav[fs]
-
-    # One IDM call (Eqs 1-2, nominal): each row's new follower behind it (`keeps_gaps`), then each partner
-    # behind its ego as a virtual leader (`_gap_creation`) [m/s^2].
-    new_follower = np.maximum(found.follower, 0)
-    virtual_gap = np.maximum(x[ego] - length[ego] - x[fs], idm.MIN_SPACING)  # [m]
-    predicted = idm.idm_acceleration(speed[np.concatenate([new_follower, fs])],
-                                     np.concatenate([found.follower_gap, virtual_gap]),
-                                     speed[np.concatenate([rows, ego])])
-    # `keeps_gaps`: s0 to the new leader and follower, and MOBIL's safety criterion for the new follower.
-    rear = (found.follower < 0) | ((found.follower_gap > idm.MIN_GAP) & mobil.is_safe(predicted[:m + n]))
-    keeps = rear & (found.leader_gap > idm.MIN_GAP)
-    keeps_ego = keeps[:m]
-    escape = keeps[m:] & ((lane == RIGHT_LANE) | (lane == LEFT_LANE))  # safe now, from a mainline lane
-    follower_can_change = escape[fs] & partner_cav
-
-    # The situation of every pair (`find_lane_change_games`).
+    follower, near = np.empty(m, dtype=np.int64), np.empty(m, dtype=bool)
+    partner_cav, keeps_ego, escape = np.empty(m, dtype=bool), np.empty(m, dtype=bool), np.empty(n, dtype=bool)
+    situation, follower_can_change = np.empty((8, m)), np.empty(m, dtype=bool)
     own = state.human.own
-    leaders = np.concatenate([found.leader[:m], own.leader[ego]])
-    leader_v = np.where(leaders >= 0, speed[leaders], 0.0)  # `leader_speed` [m/s]
+    situations(m, predicted, ego, mandatory, found, gaps, road.lane, road.x, road.speed, road.length, state.is_cav,
+               own.leader, own.leader_gap, float(road.accel_lane_end_x), scan, follower, near, partner_cav,
+               keeps_ego, escape, situation, follower_can_change)
     sit = LaneChangeSituation(
-        ego_speed_mps=speed[ego],
-        follower_speed_mps=np.where(near, speed[fs], speed[ego]),
-        rear_gap_m=np.where(near, found.follower_gap[:m], np.inf),
-        target_front_gap_m=found.leader_gap[:m],
-        target_leader_speed_mps=leader_v[:m],
-        current_front_gap_m=own.leader_gap[ego],
-        current_leader_speed_mps=leader_v[m:],
-        mandatory=mandatory,
-        distance_to_lane_end_m=np.where(mandatory, road.accel_lane_end_x - x[ego], np.inf),
+        ego_speed_mps=situation[0], follower_speed_mps=situation[1], rear_gap_m=situation[2],
+        target_front_gap_m=situation[3], target_leader_speed_mps=situation[4], current_front_gap_m=situation[5],
+        current_leader_speed_mps=situation[6], mandatory=mandatory, distance_to_lane_end_m=situation[7],
         follower_can_change=follower_can_change,
     )
 
     # `solve_games`: typed by trust (Eq 19) or, without it, by the partner alone (τ and T(0): Table 2).
     tau, neutral = params.trust.tau, params.trust.initial_trust
+    fs = np.maximum(follower, 0)
     if trust is None:
         decision = solve_lane_change_games_fused(sit, np.ones(m), partner_cav, params=setup.params, tau=tau,
                                                  type_trust=np.full(m, float(neutral)))

@@ -45,7 +45,7 @@ def _pick(rank, target, sorted_lane, order):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _neighbours(v, target, lane, x, length, sorted_keys, sorted_lane, order, rank, out, slot):
+def lane_neighbours(v, target, lane, x, length, sorted_keys, sorted_lane, order, rank, out, slot):
     """`LaneIndex.neighbors_of` of vehicle v in lane `target`, into out[slot] (leader, follower) and the gaps."""
     if target == lane[v]:
         above, below = rank[v] + 1, rank[v] - 1
@@ -77,11 +77,11 @@ def prepare(lane, x, speed, length, sorted_keys, sorted_lane, order, rank, merge
         else:
             direction[v] = KEEP
     for v in range(n):
-        own_leader_gap, own_follower_gap = _neighbours(v, lane[v], lane, x, length, sorted_keys, sorted_lane, order,
-                                                       rank, found[0], v)
-        target_leader_gap, target_follower_gap = _neighbours(v, lane[v] + direction[v], lane, x, length, sorted_keys,
-                                                             sorted_lane, order, rank, found[1], v)
-        _neighbours(v, 0, lane, x, length, sorted_keys, sorted_lane, order, rank, found[2], v)
+        own_leader_gap, own_follower_gap = lane_neighbours(v, lane[v], lane, x, length, sorted_keys, sorted_lane,
+                                                           order, rank, found[0], v)
+        target_leader_gap, target_follower_gap = lane_neighbours(v, lane[v] + direction[v], lane, x, length,
+                                                                 sorted_keys, sorted_lane, order, rank, found[1], v)
+        lane_neighbours(v, 0, lane, x, length, sorted_keys, sorted_lane, order, rank, found[2], v)
         gaps[0, v], gaps[1, v], gaps[2, v], gaps[3, v] = (own_leader_gap, own_follower_gap, target_leader_gap,
                                                           target_follower_gap)
         own_leader, own_follower = found[0, 0, v], found[0, 1, v]
