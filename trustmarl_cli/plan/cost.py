@@ -33,25 +33,27 @@ CPU_S_PER_VEHICLE_KM = REFERENCE_EPISODE_CPU_S / (
 JOB_OVERHEAD_S = 0.25  # [s] SUMO start-up and network load of a cached network (tiny test episodes: 0.2-0.3 s)
 
 # Controller cost relative to `human` at 0 %, at the penetration [%] it was measured at, on the same paper
-# episode and machine in the same session (2026-12-18, idle, minima of `--repeat 3`; docs/decisions/speed.md):
-# trust-sensitive-hv (70 %) 93.98 s and game-theory (100 %) 91.18 s against human's 73.01 s; trust-marl (70 %,
-# the 0.4.3 policy deciding every 1 s) 167.76 s against human's 76.72 s at 9924bb1. `human` itself with CAVs
-# runs the four trust roles and the rewards: 81.83 s at 70 % (bench/floor.py, same session). `marl` costs as
-# `trust-marl` and `marl-gt` 1.31x it (bench/cost_check.py on the learned-900 runs: measured/estimated 0.68,
-# 0.665 and 0.87 under one factor); `noncoop-marl` is taken as `marl`, `rule-based` as `human` (the same
-# observer and rewards, no game; cost_check: 9.3 and 8.4 s against human's 8.9 and 10.9 s). Not listed: 1.0.
-# Near capacity the linear model holds: `human`, `game-theory` and `trust-sensitive-hv` at 70 %, 900/1,800/2,400
-# veh/h (400 s + 900 s, 3 seeds, one worker) took 0.91-1.15x their estimates (docs/decisions/speed.md); the
-# 1.5-1.9x read on earlier 2,400 veh/h runs were wall times of jobs that shared the two cores with trainings.
+# episode (2026-12-18, idle, minima of `--repeat 3`; docs/decisions/speed.md): trust-sensitive-hv (70 %) 93.98 s
+# and game-theory (100 %) 91.18 s against human's 73.01 s; trust-marl (70 %, the 0.4.3 policy deciding every 1 s)
+# 167.76 s against human's 76.72 s at 9924bb1; `human` with CAVs runs the four trust roles and the rewards: 81.83 s
+# at 70 % (bench/floor.py). Then rescaled by what the compiled kernels (2026-12-20, docs/decisions/speed.md, 'The
+# compiled kernels') took off each method, measured in one session: `human` at 0 % 91.66 -> 90.79 s (before/after
+# alternated, bench/same_tables.py), trust-sensitive-hv 122.16 -> 110.52 s, trust-marl (0.4.4 policy, 13 % dearer
+# than 0.4.3's on 2026-12-19) 233.59 -> 172.34 s; game-theory at 100 % 2.49x -> 2.04x bare `sumo` and human at
+# 70 % 1.12 -> 1.0x human's cost (its observer and rewards are compiled too). `marl` costs as `trust-marl` and
+# `marl-gt` 1.31x it (bench/cost_check.py on the learned-900 runs); `noncoop-marl` is taken as `marl`,
+# `rule-based` as `human` (the same observer and rewards, no game). Not listed: 1.0. Near capacity the linear
+# model holds (0.91-1.15x at 900/1,800/2,400 veh/h on 2026-12-18; rechecked after the compiled kernels in
+# docs/decisions/speed.md).
 METHOD_FACTORS: dict[str, tuple[float, float]] = {
-    "human": (1.12, 70.0),
-    "rule-based": (1.12, 70.0),
-    "trust-sensitive-hv": (1.29, 70.0),
-    "game-theory": (1.25, 100.0),
-    "trust-marl": (2.19, 70.0),
-    "marl": (2.19, 70.0),
-    "marl-gt": (2.87, 70.0),
-    "noncoop-marl": (2.19, 70.0),
+    "human": (1.05, 70.0),
+    "rule-based": (1.05, 70.0),
+    "trust-sensitive-hv": (1.18, 70.0),
+    "game-theory": (1.03, 100.0),
+    "trust-marl": (1.84, 70.0),
+    "marl": (1.84, 70.0),
+    "marl-gt": (2.41, 70.0),
+    "noncoop-marl": (1.84, 70.0),
 }
 
 
