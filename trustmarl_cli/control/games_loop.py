@@ -10,9 +10,9 @@ file. No fast-math: every operation rounds as numpy's does.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from trustmarl_cli.compiled import cached_jit
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, LEFT_LANE, RIGHT, RIGHT_LANE
 from trustmarl_cli.traffic.human_loop import lane_neighbours
@@ -20,8 +20,13 @@ from trustmarl_cli.traffic.human_loop import lane_neighbours
 _MIN_GAP, _MIN_SPACING = idm.MIN_GAP, idm.MIN_SPACING  # [m]
 _SAFE_DECEL = mobil.SAFE_DECEL  # [m/s^2]
 
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "fd519c2444fe6255"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
 
-@numba.njit(cache=True, nogil=True)
+
+@_jit
 def find_egos(cav_index, lane, x, speed, length, lateral, sorted_keys, sorted_lane, order, rank, merge_start_x,
               control_zone_m, scan_range_m, ego, direction, mandatory, can_change_now, away, found, gaps, idm_speed,
               idm_gap, idm_leader_speed):
@@ -62,7 +67,7 @@ def find_egos(cav_index, lane, x, speed, length, lateral, sorted_keys, sorted_la
     return m
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def situations(m, predicted, ego, mandatory, found, gaps, lane, x, speed, length, is_cav, own_leader,
                own_leader_gap, accel_lane_end_x, scan_range_m, follower, near, partner_cav, keeps_ego, escape,
                situation, flags):

@@ -8,20 +8,25 @@ leader_brake (each in vehicle order).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from trustmarl_cli.compiled import cached_jit
 from trustmarl_cli.episode.trust_roles import CLOSE_FOLLOWER, CUT_IN, LEADER_BRAKE, TARGET_FOLLOWER
 
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "bccfcd70ea9e6e31"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
 
-@numba.njit(cache=True, nogil=True, inline="always")
+
+@_jit(inline="always")
 def _time_gap(gap, speed):
     """`evidence._time_gap`: max(gap, 0) / v, +inf for a standing vehicle [s]."""
     positive = gap if (gap != gap or gap > 0.0) else 0.0  # np.maximum(gap, 0.0)
     return positive / speed if speed > 0.0 else np.inf
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, slots, leader, follower,
                 leader_gap, follower_gap, merge_encounter, nominal, prev_speed, prev_lane, prev_leader,
                 prev_follower, prev_follower_gap, intent_cav, intent_follower, intent_gap, intent_lane, intent_plan,

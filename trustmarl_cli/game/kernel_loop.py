@@ -7,19 +7,23 @@ compiles without fast-math: every +, -, *, / rounds as numpy's does, with no fus
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from trustmarl_cli.compiled import cached_jit
 from trustmarl_cli.game.cooperative import EGO_PREFERENCE, FOLLOWER_PREFERENCE
 from trustmarl_cli.game.situation import CHANGE_LANE, EGO_CHANGE, EGO_KEEP, N_EGO, N_FOLLOWER
 
-_jit = numba.njit(cache=True, nogil=True)
 
 # Eq 21's tie order (`cooperative.solve_cooperative`): cell k of the flat (4, 2) payoff, ego-major, is
 # Table 1 cell (FOLLOWER_PREFERENCE[k % 4], EGO_PREFERENCE[k // 4]), at flat index row * 2 + column.
 _COOPERATIVE_ORDER = (FOLLOWER_PREFERENCE[None, :] * N_EGO + EGO_PREFERENCE[:, None]).ravel()
 _EGO_OF_CELL = np.repeat(EGO_PREFERENCE, N_FOLLOWER)
 _FOLLOWER_OF_CELL = np.tile(FOLLOWER_PREFERENCE, N_EGO)
+
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "a6ea5bf85a129340"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
 
 
 @_jit

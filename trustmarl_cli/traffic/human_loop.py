@@ -11,9 +11,9 @@ do, and every such read is masked where the reference masks it.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from trustmarl_cli.compiled import cached_jit
 from trustmarl_cli.traffic import idm, mobil
 from trustmarl_cli.traffic.human_driver import (
     ACCEL_LANE,
@@ -34,8 +34,13 @@ from trustmarl_cli.traffic.neighbors import _LANE_STRIDE, NO_VEHICLE
 _MIN_SPACING = idm.MIN_SPACING  # [m]
 _THRESHOLD, _SAFE_DECEL = mobil.CHANGE_THRESHOLD, mobil.SAFE_DECEL  # [m/s^2]
 
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "a8e4eb7473ea8fe1"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
 
-@numba.njit(cache=True, nogil=True, inline="always")
+
+@_jit(inline="always")
 def _pick(rank, target, sorted_lane, order):
     """`LaneIndex._pick`: order[rank] where rank is in range and still in the target lane, else NO_VEHICLE."""
     n = order.shape[0]
@@ -44,7 +49,7 @@ def _pick(rank, target, sorted_lane, order):
     return order[rank]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@_jit(inline="always")
 def lane_neighbours(v, target, lane, x, length, sorted_keys, sorted_lane, order, rank, out, slot):
     """`LaneIndex.neighbors_of` of vehicle v in lane `target`, into out[slot] (leader, follower) and the gaps."""
     if target == lane[v]:
@@ -59,7 +64,7 @@ def lane_neighbours(v, target, lane, x, length, sorted_keys, sorted_lane, order,
     return leader_gap, follower_gap
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def prepare(lane, x, speed, length, sorted_keys, sorted_lane, order, rank, merge_start_x, accel_lane_end_x,
             desired_speed, time_headway, max_accel, yield_from, direction, found, gaps, flags, offset_ahead,
             yield_to, idm_speed, idm_gap, idm_leader_speed, idm_desired, idm_headway, idm_max_accel):
@@ -131,7 +136,7 @@ def prepare(lane, x, speed, length, sorted_keys, sorted_lane, order, rank, merge
             idm_headway[r] = GAP_CLOSING_HEADWAY if k == 2 else time_headway[w]
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def decide(accel, found, gaps, flags, offset_ahead, direction, max_accel, politeness, closes_gaps, override,
            current, lateral):
     """The override (yielding, gap closing), MOBIL (Eqs 3-4) and one change per platoon, from `prepare`'s

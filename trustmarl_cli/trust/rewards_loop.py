@@ -6,11 +6,17 @@ every operation rounds as numpy's does, in the reference's order.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from trustmarl_cli.compiled import cached_jit
 
-@numba.njit(cache=True, nogil=True)
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "4f53cda18c2baa0c"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
+
+
+@_jit
 def reward_pass(x, is_cav, partner, headway, jerk, speed, table, rows, unmet, constants, out):
     """Eqs 7-13 of every vehicle into `out` rows (R^self, R^coop, λ, R, R^coop with T(0)); `table`, `rows` and
     `unmet` are the trust memory, each vehicle's row in it and T(0) of a pair never met (`PairMemory.lookup`)."""
@@ -58,7 +64,7 @@ def reward_pass(x, is_cav, partner, headway, jerk, speed, table, rows, unmet, co
         total[i] = (1.0 - factor) * r_self[i] + factor * r_coop[i]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@_jit(inline="always")
 def _lookup(table, capacity, a, b, unmet):
     """`PairMemory.lookup` of one pair: the remembered T_ab, or T(0) for a pair never met or outside the table."""
     if a < capacity and b < capacity:
