@@ -31,6 +31,7 @@ ONLY_IN = {
     "rich": {"cli.py"},
     "libsumo": {"sim"},
     "traci": {"sim"},
+    "numba": {"compiled.py"},  # every compiled loop goes through compiled.cached_jit (its cache guard)
 }
 
 
@@ -100,3 +101,13 @@ def test_the_rules_see_real_imports():
     assert "trustmarl_cli.episode.fleet" in stepper
     executor = _imports(PACKAGE / "run" / "executor.py")
     assert {"run", "spec"} <= _own_packages(executor)
+
+
+def test_the_distribution_version_is_the_code_version():
+    """pyproject.toml takes its version from trustmarl_cli.__version__ (the one job ids carry), so the two
+    cannot drift apart."""
+    import tomllib
+
+    project = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "trustmarl_cli.__version__"}

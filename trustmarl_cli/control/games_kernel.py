@@ -115,11 +115,11 @@ def solve_games_fused(state: TrafficState, cav_index: np.ndarray, params: Episod
 
     # `solve_games`: typed by trust (Eq 19) or, without it, by the partner alone (τ and T(0): Table 2).
     tau, neutral = params.trust.tau, params.trust.initial_trust
-    fs = np.maximum(follower, 0)
     if trust is None:
         decision = solve_lane_change_games_fused(sit, np.ones(m), partner_cav, params=setup.params, tau=tau,
                                                  type_trust=np.full(m, float(neutral)))
     else:
+        fs = np.maximum(follower, 0)  # pairs without a partner read vehicle 0, masked by `near` and `partner_cav`
         t = trust.between(np.concatenate([ego, fs]), np.concatenate([fs, ego]))
         decision = solve_lane_change_games_fused(sit, np.where(near, t[:m], neutral), partner_cav,
                                                  np.where(partner_cav, t[m:], np.nan), params=setup.params,

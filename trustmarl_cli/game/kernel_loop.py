@@ -72,6 +72,7 @@ def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own
     joint = np.empty(N_FOLLOWER * N_EGO)
     q_cell = np.empty((N_FOLLOWER, N_EGO))
     sum_p = np.empty(N_EGO)
+    utility = np.empty(N_EGO)  # Eq 23's ego utility of each column
     sum_wq = np.empty(N_EGO)
     for i in range(v_e_all.shape[0]):
         v_e, v_f, mandatory, can_change = v_e_all[i], v_f_all[i], mandatory_all[i], can_change_all[i]
@@ -159,9 +160,8 @@ def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own
         best = _argmax_at(joint, coop_order)
         # Eq 23 (`ego_utilities`, `solve_noncooperative`): the ego's choice (ties keep), the follower's best response
         for col in range(N_EGO):
-            utility_col = sum_p[col] + sum_wq[col] if as_printed else sum_p[col]
-            sum_p[col] = utility_col
-        ego_non = EGO_CHANGE if sum_p[EGO_CHANGE] > sum_p[EGO_KEEP] else EGO_KEEP
+            utility[col] = sum_p[col] + sum_wq[col] if as_printed else sum_p[col]
+        ego_non = EGO_CHANGE if utility[EGO_CHANGE] > utility[EGO_KEEP] else EGO_KEEP
         best_row = 0
         for k in range(N_FOLLOWER):
             value = q_cell[follower_preference[k], ego_non]
