@@ -6,6 +6,7 @@ Real SUMO, real learners: a 1.5 km corridor and a couple of 60 s episodes per tr
 from __future__ import annotations
 
 import hashlib
+import itertools
 import os
 import signal
 import subprocess
@@ -252,6 +253,14 @@ def test_the_report_of_a_training_folder_draws_figure4(two_jobs, tmp_path):
     curves = pd.read_csv(tmp_path / "report" / "training_curves.csv")
     assert set(zip(curves.algorithm, curves.method)) == {("masac", "marl"), ("mappo", "trust-marl")}
     assert (tmp_path / "report" / "training.png").stat().st_size > 10_000
+    # The table: each line at its last common step, the line that ends highest first.
+    header = text.index("| Algorithm | Method | Seeds | Last common step | Episodic reward there |")
+    rows = [line.split("|")[1:-1] for line in itertools.takewhile(lambda line: line.startswith("|"),
+                                                                    text[header:].splitlines()[2:])]
+    finals = [float(cells[4].split("±")[0].replace("−", "-")) for cells in rows]
+    assert len(rows) == 2 and finals == sorted(finals, reverse=True)
+    last = curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
+    assert sorted(finals, reverse=True) == pytest.approx(sorted(last["mean"], reverse=True), abs=0.006)
 
 
 def test_the_report_leaves_out_a_training_still_in_progress_and_says_so(two_jobs, tmp_path):

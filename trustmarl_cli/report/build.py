@@ -450,7 +450,9 @@ def _training_section(train: pd.DataFrame | None, level: float, out_dir: Path) -
              "λ of Eq 13), as the paper's baselines share one reward structure (column `common_return`)."
              if common else "Each line is scored by its own method's reward (these curves have no "
              "`common_return` column: trained before 0.4.0).")
-    final = curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
+    # Each line at its last common step, highest reward first (how Figure 4 is read: which line ends on top).
+    final = (curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
+             .sort_values(["mean", "algorithm", "method"], ascending=[False, True, True]))
     rows = [[r.algorithm, r.method, str(r.n_seeds), f"{r.env_steps:.0f}", _mean_pm(r.mean, r.ci_half_width)]
             for r in final.itertuples(index=False)]
     return [
