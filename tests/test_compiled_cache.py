@@ -41,7 +41,8 @@ def test_each_loop_module_states_the_digest_of_the_values_it_reads(name):
 def test_every_compiled_loop_of_the_project_goes_through_cached_jit():
     # (numba itself is imported only by compiled.py: tests/test_imports.py)
     root = Path(trustmarl_cli.__file__).parent
-    sources = {str(path.relative_to(root)): path.read_text() for path in root.rglob("*.py")}
+    sources = {str(path.relative_to(root)): path.read_text() for path in root.rglob("*.py")
+               if path.name != "compiled.py"}  # its docstring shows the line; it compiles nothing itself
     expected = {name.removeprefix("trustmarl_cli.").replace(".", "/") + ".py" for name in LOOP_MODULES}
     assert {name for name, text in sources.items() if "_jit = cached_jit(globals()" in text} == expected
 

@@ -8,9 +8,9 @@ module they come from goes unnoticed and the cached loop keeps the old value (nu
 Each loop module therefore carries, in its own source, the digest of the values it reads:
 
     FROZEN_VALUES_DIGEST = "..."
-    jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)   # after the imports and constants, before the loops
+    _jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)   # after the imports and constants, before the loops
 
-    @jit
+    @_jit
     def loop(...): ...
 
 Where the values imported now give that digest, the loops are cached as before. Where they do not, the
@@ -86,17 +86,20 @@ def frozen_values(namespace: dict) -> dict[str, str]:
     return out
 
 
+def _digest_of(values: dict[str, str]) -> str:
+    return hashlib.sha256(repr(sorted(values.items())).encode()).hexdigest()[:16]
+
+
 def values_digest(namespace: dict) -> str:
     """sha256 (hex, first 16 characters) of `frozen_values(namespace)`."""
-    items = sorted(frozen_values(namespace).items())
-    return hashlib.sha256(repr(items).encode()).hexdigest()[:16]
+    return _digest_of(frozen_values(namespace))
 
 
 class CachedJit:
     """numba.njit (no fast-math, nogil), cached where the module's frozen values match its stated digest.
 
     `digest` is what the values give now, `names` the values it covers and `cached` whether numba's cache is on;
-    `@jit` or `@jit(inline="always")` decorate a loop.
+    `@_jit` or `@_jit(inline="always")` decorate a loop.
     """
 
     def __init__(self, namespace: dict, stated_digest: str):
@@ -104,8 +107,9 @@ class CachedJit:
 
         self._njit = numba.njit
         self.module = namespace.get("__name__", "?")
-        self.names = frozenset(frozen_values(namespace))
-        self.digest = values_digest(namespace)
+        values = frozen_values(namespace)  # once: it reads the source of every foreign compiled function
+        self.names = frozenset(values)
+        self.digest = _digest_of(values)
         self.cached = self.digest == stated_digest
         if not self.cached:
             warnings.warn(f"{self.module}: the values its compiled loops read changed since FROZEN_VALUES_DIGEST "
