@@ -217,9 +217,20 @@ def replay(job: JobSpec, clock: Callable[[], float], recording: Recording, skip:
                     continue
                 if name == "change_lanes" and lane_hold_s is not None:
                     args = (*args[:2], lane_hold_s)
+                if skip or lane_hold_s is not None:  # the traffic differs: a recorded vehicle may be gone
+                    args = _known_only(session, args)
                 getattr(SumoSession, name)(session, *args)
             session.step()
     return timed.timing
+
+
+def _known_only(session: SumoSession, args: tuple) -> tuple:
+    """A recorded call's arguments (ids first, then any per-id values) cut to the vehicles still running."""
+    known = set(session._sumo.vehicle.getIDList())
+    keep = [k for k, veh_id in enumerate(args[0]) if veh_id in known]
+    per_id = [arg[keep] if isinstance(arg, np.ndarray) else [arg[k] for k in keep] if isinstance(arg, (list, tuple))
+              else arg for arg in args[1:]]
+    return ([args[0][k] for k in keep], *per_id)
 
 
 def variants(job: JobSpec, clock: Callable[[], float], recording: Recording) -> dict[str, Callable[[], StepTiming]]:

@@ -23,6 +23,7 @@ LOOP_MODULES = (
     "trustmarl_cli.episode.trust_loop",
     "trustmarl_cli.game.kernel_loop",
     "trustmarl_cli.trust.rewards_loop",
+    "trustmarl_cli.metrics.recorder_loop",
 )
 
 

@@ -31,8 +31,15 @@ class Fleet:
         self.slot_of = {veh_id: k for k, veh_id in enumerate(plan.vehicle_id)}
         self.has_merged = np.zeros(plan.size, dtype=bool)
         self.depart_s = np.full(plan.size, np.nan)  # actual insertion time
-        self._yield_from = _style_table(population, "yield_from_m", np.nan).astype(float)
-        self._closes = _style_table(population, "closes_gaps", False).astype(bool)
+        traits = plan.traits
+        yield_style = np.where(traits.style == CAV_STYLE, len(STYLES), traits.style)
+        # Each slot's driver parameters, one row per DriverParams field: a decision step takes its vehicles'
+        # columns in one indexing (`driver_params`) instead of one per field.
+        self._params_by_slot = np.stack([
+            traits.desired_speed, traits.time_headway, traits.max_accel, traits.politeness,
+            _style_table(population, "yield_from_m", np.nan).astype(float)[yield_style],
+        ]).astype(float, copy=False)
+        self._closes_by_slot = _style_table(population, "closes_gaps", False).astype(bool)[yield_style]
         self.active_ids: list[str] = []
         self.active_slots = np.zeros(0, dtype=np.int64)
 
@@ -56,16 +63,11 @@ class Fleet:
         self.active_slots = self.active_slots[np.array(keep, dtype=np.int64)]
 
     def driver_params(self, slots: np.ndarray) -> DriverParams:
-        traits = self.plan.traits
-        style = traits.style[slots]
-        yield_style = np.where(style == CAV_STYLE, len(STYLES), style)
+        """The drivers of `slots`: their traits, and their style's yielding (CAVs yield as CAV_YIELD_STYLE)."""
+        columns = self._params_by_slot[:, slots]
         return DriverParams(
-            desired_speed=traits.desired_speed[slots],
-            time_headway=traits.time_headway[slots],
-            max_accel=traits.max_accel[slots],
-            politeness=traits.politeness[slots],
-            yield_from_m=self._yield_from[yield_style],
-            closes_gaps=self._closes[yield_style],
+            desired_speed=columns[0], time_headway=columns[1], max_accel=columns[2], politeness=columns[3],
+            yield_from_m=columns[4], closes_gaps=self._closes_by_slot[slots],
         )
 
     def roster(self) -> Roster:

@@ -33,7 +33,7 @@ from trustmarl_cli.control.base import Actions, TrafficState
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
-from trustmarl_cli.metrics.safety import closing_ttc, merge_zone_ttc, time_to_reach
+from trustmarl_cli.metrics.safety import closing_ttc, time_to_reach, ttc_zone_bounds
 from trustmarl_cli.metrics.shield import ShieldCounts
 from trustmarl_cli.metrics.timespace import TimespaceRecorder
 from trustmarl_cli.metrics.trust_totals import TrustTotals
@@ -382,13 +382,14 @@ class EpisodeStepper:
         is_cav = fleet.plan.is_cav[slots]
         human = None
         if self.human_step:
-            self.recorder.record_lanes(slots, corridor)
-            self.recorder.record_zone(slots, x, *merge_zone_bounds(geometry))
             if self.timespace is not None:
                 self.timespace.record(self.time_s, x, speed, corridor)
             human = human_decisions_fused(road, params)  # = human_driver.human_decisions, fused for speed
-            self.recorder.record_ttc(slots, merge_zone_ttc(road, human.own, geometry.merge_exit_length_m))
-            self.recorder.record_encounters(slots, human.merge_encounter, accel_now, human.car_following_accel)
+            # = record_lanes, record_zone, record_ttc(merge_zone_ttc(...)) and record_encounters, fused for speed
+            self.recorder.record_decision_step(
+                slots, corridor, x, merge_zone_bounds(geometry), speed, human.own.leader, human.own.leader_gap,
+                ttc_zone_bounds(road, geometry.merge_exit_length_m), human.merge_encounter, accel_now,
+                human.car_following_accel)
             observation = self.observer.observe(self.time_s, road, human, accel_now, is_cav, slots)
             self.totals.add_observations(self.time_s, fleet.plan.traits.style[slots[observation.trusted]],
                                          observation.role, observation.delta, observation.trust)

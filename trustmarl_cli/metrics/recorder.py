@@ -265,6 +265,24 @@ class VehicleRecorder:
         self.merge_encounters[who] += 1
         self.yields[who] += accel[encounter] < car_following_accel[encounter] - YIELD_MARGIN
 
+    def record_decision_step(self, slots: np.ndarray, corridor_lane: np.ndarray, x: np.ndarray,
+                             zone: tuple[float, float], speed: np.ndarray, leader: np.ndarray,
+                             leader_gap: np.ndarray, ttc_zone: tuple[float, float], encounter: np.ndarray,
+                             accel: np.ndarray, car_following_accel: np.ndarray) -> None:
+        """One decision step's `record_lanes`, `record_zone(slots, x, *zone)`, `record_ttc` of
+        `safety.merge_zone_ttc` (own-lane `leader`/`leader_gap`, `ttc_zone` its [start, end] on x) and
+        `record_encounters`, in one compiled pass (metrics/recorder_loop.py): the same arrays, bit for bit,
+        as those four calls (tests/test_recorder_kernel.py), at a tenth of their numpy calls."""
+        from trustmarl_cli.metrics.recorder_loop import decision_pass  # numba, lazily: compiled once, cached
+
+        self._flush()
+        bounds = np.array([zone[0], zone[1], ttc_zone[0], ttc_zone[1], YIELD_MARGIN])
+        decision_pass(slots, corridor_lane, x, speed, leader, leader_gap, encounter, accel, car_following_accel,
+                      bounds, self.last_lane, self.lane_changes, self.jerk_sum, self.jerk_sq_sum, self.jerk_count,
+                      self._zone_last_x, self._zone_last_sum, self._zone_last_sq, self._zone_last_count,
+                      self.zone_jerk_sum, self.zone_jerk_sq_sum, self.zone_steps, self.min_ttc_s,
+                      self.merge_encounters, self.yields)
+
     def record_accel_lane_entry(self, slot: int, time_s: float) -> None:
         if np.isnan(self.accel_lane_entry_s[slot]):
             self.accel_lane_entry_s[slot] = time_s

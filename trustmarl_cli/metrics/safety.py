@@ -24,9 +24,15 @@ def closing_ttc(gap_m: float, follower_speed_mps: float, leader_speed_mps: float
     return max(gap_m, 0.0) / closing if closing > 1e-6 else np.inf
 
 
+def ttc_zone_bounds(road: RoadState, exit_length_m: float) -> tuple[float, float]:
+    """Corridor x [m] from MERGE_ZONE_UPSTREAM_M before the acceleration lane to `exit_length_m` after it."""
+    return road.merge_start_x - MERGE_ZONE_UPSTREAM_M, road.accel_lane_end_x + exit_length_m
+
+
 def in_merge_zone(road: RoadState, exit_length_m: float) -> np.ndarray:
-    """Vehicles between MERGE_ZONE_UPSTREAM_M before the acceleration lane and `exit_length_m` after it."""
-    return (road.x >= road.merge_start_x - MERGE_ZONE_UPSTREAM_M) & (road.x <= road.accel_lane_end_x + exit_length_m)
+    """Vehicles inside `ttc_zone_bounds`."""
+    start, end = ttc_zone_bounds(road, exit_length_m)
+    return (road.x >= start) & (road.x <= end)
 
 
 def merge_zone_ttc(road: RoadState, own: LaneNeighbors, exit_length_m: float) -> np.ndarray:

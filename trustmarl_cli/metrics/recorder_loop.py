@@ -1,0 +1,81 @@
+"""The loop of `VehicleRecorder.record_decision_step`, compiled by numba: one pass over a decision step's
+vehicles for what `record_lanes`, `record_zone`, `record_ttc(merge_zone_ttc(...))` and `record_encounters`
+do, in their float operations and order (tests/test_recorder_kernel.py checks it bit for bit).
+
+Imported only where an episode records; numba caches the machine code beside this file. No fast-math. Every
+constant comes in as an argument, so the loop freezes no value of another module.
+"""
+
+from __future__ import annotations
+
+from trustmarl_cli.compiled import cached_jit
+
+# numba freezes the values above into its cached code but checks only this file: the digest of those values
+# keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
+FROZEN_VALUES_DIGEST = "4f53cda18c2baa0c"
+_jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
+
+
+@_jit(inline="always")
+def _minimum(a, b):
+    """np.minimum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a < b else b
+
+
+@_jit(inline="always")
+def _maximum(a, b):
+    """np.maximum of two floats: NaN if either is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a > b else b
+
+
+@_jit
+def decision_pass(slots, corridor, x, speed, leader, leader_gap, encounter, accel, car_following_accel, bounds,
+                  last_lane, lane_changes, jerk_sum, jerk_sq_sum, jerk_count, zone_last_x, zone_last_sum,
+                  zone_last_sq, zone_last_count, zone_jerk_sum, zone_jerk_sq_sum, zone_steps, min_ttc,
+                  merge_encounters, yields):
+    """Vehicle v (slot `slots[v]`) at one decision step, into the recorder's per-slot arrays (`bounds`: the
+    merge zone's start and end [m], the TTC zone's start and end [m] and the yield margin [m/s^2])."""
+    zone_start, zone_end, ttc_start, ttc_end, yield_margin = bounds[0], bounds[1], bounds[2], bounds[3], bounds[4]
+    for v in range(slots.shape[0]):
+        s = slots[v]
+        # record_lanes: a change of corridor lane since the last decision step
+        previous = last_lane[s]
+        if previous >= 0 and previous != corridor[v]:
+            lane_changes[s] += 1
+        last_lane[s] = corridor[v]
+        # record_zone (interval_share_in_zone between the last decision step's x and this one's)
+        x_end = x[v]
+        x_start = zone_last_x[s]
+        if x_start != x_start:
+            x_start = x_end
+        low = _minimum(x_start, x_end)
+        high = _maximum(x_start, x_end)
+        moved = high - low
+        if moved > 1e-9:
+            share = _maximum(_minimum(high, zone_end) - _maximum(low, zone_start), 0.0) / moved
+        else:
+            share = 1.0 if (x_end >= zone_start and x_end <= zone_end) else 0.0
+        total, squares, steps = jerk_sum[s], jerk_sq_sum[s], jerk_count[s]
+        zone_jerk_sum[s] += share * (total - zone_last_sum[s])
+        zone_jerk_sq_sum[s] += share * (squares - zone_last_sq[s])
+        zone_steps[s] += share * float(steps - zone_last_count[s])
+        zone_last_x[s] = x_end
+        zone_last_sum[s] = total
+        zone_last_sq[s] = squares
+        zone_last_count[s] = steps
+        # record_ttc of merge_zone_ttc: the own-lane leader, inside the merge zone, when closing in
+        leader_speed = speed[leader[v]] if leader[v] >= 0 else float("inf")
+        closing = speed[v] - leader_speed
+        ttc = float("inf")
+        if x_end >= ttc_start and x_end <= ttc_end and closing > 1e-6:
+            ttc = _maximum(leader_gap[v], 0.0) / closing
+        min_ttc[s] = _minimum(min_ttc[s], ttc)
+        # record_encounters
+        if encounter[v]:
+            merge_encounters[s] += 1
+            if accel[v] < car_following_accel[v] - yield_margin:
+                yields[s] += 1
