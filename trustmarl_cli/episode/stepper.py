@@ -24,6 +24,7 @@ acceleration at the decision to the command, reached at the interval's last step
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -72,9 +73,8 @@ class LaneTable:
         return LaneTable(code_of, corridor, offset, index)
 
     def codes(self, lane_ids: list[str]) -> np.ndarray:
-        unknown = len(self.code_of)
-        get = self.code_of.get
-        return np.fromiter((get(lane, unknown) for lane in lane_ids), dtype=np.int64, count=len(lane_ids))
+        unknown = itertools.repeat(len(self.code_of))
+        return np.fromiter(map(self.code_of.get, lane_ids, unknown), dtype=np.int64, count=len(lane_ids))
 
 
 @dataclass

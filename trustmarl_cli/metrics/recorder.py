@@ -125,10 +125,10 @@ class VehicleRecorder:
         `accel` is one step's readings with the missing ones already held (`held_accelerations`). The
         active set changes only every few seconds, so between changes the sums live in arrays aligned with
         it (a few array operations a step) and are moved to the per-slot arrays when the set changes or
-        totals are read. This is the per-step reference of `buffer_readings`.
+        totals are read. This is the per-step reference of `buffer_readings`, in numpy throughout.
         """
         self._fold_buffer()
-        self._record_block(slots, np.asarray(accel, dtype=float)[None, :])
+        self._record_block_numpy(slots, np.asarray(accel, dtype=float)[None, :])
 
     def buffer_readings(self, slots: np.ndarray, raw: np.ndarray) -> None:
         """One step's raw readings of the active set `slots` (INVALID_READING where SUMO has none), kept and
@@ -179,16 +179,30 @@ class VehicleRecorder:
         """`rows` [m, n] consecutive steps of held readings of the active set `slots`, into the aligned sums.
 
         The same float operations as one step at a time: each change is a_t - a_(t-1), and each sum
-        adds the changes in step order from its running value (`np.add.accumulate` along the steps; a plain
-        `sum` may add pairwise, which rounds differently)."""
+        adds the changes in step order from its running value (a plain `sum` may add pairwise, which rounds
+        differently): one compiled loop, `recorder_loop.fold_readings` (`_record_block_numpy` is its numpy
+        reference, tests/test_buffered_readings.py)."""
+        from trustmarl_cli.metrics.recorder_loop import fold_readings  # numba, lazily: compiled once, cached
+
+        self._align(slots, rows[0])
+        fold_readings(self._aligned_prev, rows, self._aligned_sq, self._aligned_sum)
+        self._aligned_steps += rows.shape[0]
+
+    def _align(self, slots: np.ndarray, first: np.ndarray) -> None:
+        """Running sums aligned with the active set `slots` (flushing those of the last set); a vehicle's
+        first reading is its own previous one (no jump from 0 at departure)."""
         if slots is not self._aligned_slots:
             self._flush()
             self._aligned_slots = slots
-            self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], rows[0])
+            self._aligned_prev = np.where(self.has_prev[slots], self.prev_accel[slots], first)
             self._aligned_sum = np.zeros(slots.size)
             self._aligned_sq = np.zeros(slots.size)
             self._aligned_steps = 0
             self.has_prev[slots] = True
+
+    def _record_block_numpy(self, slots: np.ndarray, rows: np.ndarray) -> None:
+        """`_record_block` in numpy (`np.add.accumulate` along the steps): the reference of its compiled fold."""
+        self._align(slots, rows[0])
         if rows.shape[0] == 1:
             change = rows[0] - self._aligned_prev
             self._aligned_sq += change * change

@@ -79,3 +79,18 @@ def decision_pass(slots, corridor, x, speed, leader, leader_gap, encounter, acce
             merge_encounters[s] += 1
             if accel[v] < car_following_accel[v] - yield_margin:
                 yields[s] += 1
+
+
+@_jit
+def fold_readings(prev, rows, squares, totals):
+    """`rows` [m, n] consecutive steps of held readings into the running sums of Δa² (`squares`) and |Δa|
+    (`totals`), each vehicle's changes added in step order from its running value; `prev` (the readings
+    before the first row) ends as the last row. `VehicleRecorder._record_block`'s fold, in place."""
+    for j in range(rows.shape[1]):
+        last, sum_sq, sum_abs = prev[j], squares[j], totals[j]
+        for k in range(rows.shape[0]):
+            change = rows[k, j] - last
+            sum_sq += change * change
+            sum_abs += abs(change)
+            last = rows[k, j]
+        prev[j], squares[j], totals[j] = last, sum_sq, sum_abs
