@@ -15,6 +15,8 @@ from hypothesis import given, settings, strategies as st
 from trustmarl_cli.metrics.recorder import READINGS_BLOCK, VehicleRecorder, held_accelerations
 from trustmarl_cli.sim.session import INVALID_READING
 
+from recorder_checks import assert_same_arrays, empty_recorders
+
 ARRAYS = ("prev_accel", "has_prev", "jerk_sum", "jerk_count", "jerk_sq_sum", "zone_jerk_sum", "zone_jerk_sq_sum",
           "zone_steps")
 ZONE = (100.0, 200.0)  # merge zone on the corridor axis [m]
@@ -37,9 +39,7 @@ event = st.sampled_from(["step"] * 8 + ["new active set", "decision", "jerk tota
 @given(st.data())
 def test_buffered_readings_equal_the_per_step_reference_bit_for_bit(data):
     pool = 12
-    reference, buffered = VehicleRecorder(0.1), VehicleRecorder(0.1)
-    for recorder in (reference, buffered):
-        recorder.reserve(pool)
+    reference, buffered = empty_recorders(pool)
     slots = np.array(sorted(data.draw(st.sets(st.integers(0, pool - 1), min_size=1))), dtype=np.int64)
     stepped = False
     for kind in data.draw(st.lists(event, min_size=1, max_size=3 * READINGS_BLOCK + 10)):
@@ -62,10 +62,7 @@ def test_buffered_readings_equal_the_per_step_reference_bit_for_bit(data):
         else:
             assert np.array_equal(buffered.last_accelerations(slots), reference.last_accelerations(slots))
     assert np.array_equal(buffered.rms_jerk(pool), reference.rms_jerk(pool), equal_nan=True)
-    for name in ARRAYS:
-        got, want = getattr(buffered, name), getattr(reference, name)
-        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), name
-        assert np.array_equal(np.signbit(got), np.signbit(want)), name
+    assert_same_arrays(buffered, reference, ARRAYS)
 
 
 def test_a_block_of_steps_adds_its_changes_in_step_order():

@@ -18,6 +18,7 @@ import trustmarl_cli
 from trustmarl_cli.compiled import frozen_values, values_digest
 
 LOOP_MODULES = (
+    "trustmarl_cli.compiled_ops",
     "trustmarl_cli.traffic.human_loop",
     "trustmarl_cli.control.games_loop",
     "trustmarl_cli.episode.trust_loop",

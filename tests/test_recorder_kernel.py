@@ -16,6 +16,8 @@ from trustmarl_cli.metrics.safety import merge_zone_ttc, ttc_zone_bounds
 from trustmarl_cli.traffic.human_driver import RoadState
 from trustmarl_cli.traffic.neighbors import LaneNeighbors
 
+from recorder_checks import assert_same_arrays, empty_recorders
+
 ARRAYS = ("last_lane", "lane_changes", "jerk_sum", "jerk_sq_sum", "jerk_count", "zone_jerk_sum",
           "zone_jerk_sq_sum", "zone_steps", "_zone_last_x", "_zone_last_sum", "_zone_last_sq", "_zone_last_count",
           "min_ttc_s", "merge_encounters", "yields")
@@ -70,9 +72,7 @@ def _fused(recorder: VehicleRecorder, slots: np.ndarray, step: dict) -> None:
 @given(st.data())
 def test_the_fused_decision_step_equals_the_four_reference_calls_bit_for_bit(data):
     pool = 10
-    reference, fused = VehicleRecorder(0.1), VehicleRecorder(0.1)
-    for recorder in (reference, fused):
-        recorder.reserve(pool)
+    reference, fused = empty_recorders(pool)
     x_before: dict[int, float] = {}
     for _ in range(data.draw(st.integers(1, 6))):
         slots = np.array(sorted(data.draw(st.sets(st.integers(0, pool - 1), min_size=1))), dtype=np.int64)
@@ -86,10 +86,7 @@ def test_the_fused_decision_step_equals_the_four_reference_calls_bit_for_bit(dat
         x_before.update(zip(slots.tolist(), step["x"].tolist()))
     reference._flush()
     fused._flush()
-    for name in ARRAYS:
-        got, want = getattr(fused, name), getattr(reference, name)
-        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True), name
-        assert np.array_equal(np.signbit(got), np.signbit(want)), name
+    assert_same_arrays(fused, reference, ARRAYS)
 
 
 def test_a_closing_vehicle_in_the_zone_gets_its_ttc_and_one_outside_does_not():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from trustmarl_cli.compiled import cached_jit
+from trustmarl_cli.compiled_ops import nan_max, nan_min
 from trustmarl_cli.game.cooperative import EGO_PREFERENCE, FOLLOWER_PREFERENCE
 from trustmarl_cli.game.situation import CHANGE_LANE, EGO_CHANGE, EGO_KEEP, N_EGO, N_FOLLOWER
 
@@ -22,24 +23,8 @@ _FOLLOWER_OF_CELL = np.tile(FOLLOWER_PREFERENCE, N_EGO)
 
 # numba freezes the values above into its cached code but checks only this file: the digest of those values
 # keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
-FROZEN_VALUES_DIGEST = "a6ea5bf85a129340"
+FROZEN_VALUES_DIGEST = "cf72974d9897997c"
 _jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
-
-
-@_jit
-def _nan_min(a, b):
-    """np.minimum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a < b else b
-
-
-@_jit
-def _nan_max(a, b):
-    """np.maximum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a > b else b
 
 
 @_jit
@@ -47,10 +32,10 @@ def _min_quadratic(c0, c1, c2, horizon, horizon_sq):
     """`situation.min_quadratic_on_horizon` of one margin: min over t in [0, H] of c0 + c1 t + c2 t^2."""
     vertex = 0.0
     if c2 > 0.0:
-        vertex = _nan_min(_nan_max(-c1 / (2.0 * c2), 0.0), horizon)
+        vertex = nan_min(nan_max(-c1 / (2.0 * c2), 0.0), horizon)
     at_vertex = c0 + c1 * vertex + c2 * (vertex * vertex)
     at_end = c0 + c1 * horizon + c2 * horizon_sq
-    return _nan_min(_nan_min(c0, at_end), at_vertex)
+    return nan_min(nan_min(c0, at_end), at_vertex)
 
 
 @_jit
@@ -77,23 +62,23 @@ def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own
     for i in range(v_e_all.shape[0]):
         v_e, v_f, mandatory, can_change = v_e_all[i], v_f_all[i], mandatory_all[i], can_change_all[i]
         # `lane_speed` of the target and the current lane [m/s]
-        lane_t = _nan_min(leader_v_all[i], v_d) if front_gap_all[i] < scan else v_d
-        lane_c = _nan_min(own_leader_v_all[i], v_d) if own_gap_all[i] < scan else v_d
+        lane_t = nan_min(leader_v_all[i], v_d) if front_gap_all[i] < scan else v_d
+        lane_c = nan_min(own_leader_v_all[i], v_d) if own_gap_all[i] < scan else v_d
         lanes[0, i] = lane_t
         lanes[1, i] = lane_c
         # `planned_ego_accel` [m/s^2]
-        toward_t = _nan_min(_nan_max((lane_t - v_e) / h, -decel), accel_max)
-        toward_c = _nan_min(_nan_max((lane_c - v_e) / h, -decel), accel_max)
-        keep = _nan_min(toward_c, _nan_max(lane_end_all[i], -b_safe)) if mandatory else toward_c
+        toward_t = nan_min(nan_max((lane_t - v_e) / h, -decel), accel_max)
+        toward_c = nan_min(nan_max((lane_c - v_e) / h, -decel), accel_max)
+        keep = nan_min(toward_c, nan_max(lane_end_all[i], -b_safe)) if mandatory else toward_c
         floor = -v_e / h
-        a_change = _nan_max(toward_t, floor)
-        a_keep = _nan_max(keep, floor)
+        a_change = nan_max(toward_t, floor)
+        a_keep = nan_max(keep, floor)
         lanes[2, i] = a_change
         lanes[3, i] = a_keep
         # `planned_follower_accel`: +a, 0, -b (not below a stop within H), 0 per Table 1 row [m/s^2]
         a_plan[0] = 0.0 + accel_max
         a_plan[1] = 0.0
-        a_plan[2] = _nan_max(-decel, -v_f / h)
+        a_plan[2] = nan_max(-decel, -v_f / h)
         a_plan[3] = 0.0
 
         # `front_is_safe`: the ego behind the target-lane leader, who holds its speed
@@ -107,10 +92,10 @@ def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own
         # `rear_is_safe` per Table 1 row (the follower behind the ego), `predict_outcomes`, Eqs 20 and 22
         g = 1.0e9 if no_follower else rear_gap_all[i]
         room, closing = g - min_gap, v_e - v_f
-        closeness = _nan_min(_nan_max(1.0 - to_end_all[i] / urgency_range, 0.0), 1.0)
+        closeness = nan_min(nan_max(1.0 - to_end_all[i] / urgency_range, 0.0), 1.0)
         urgency = 0.5 + 0.5 * closeness if mandatory else 0.0  # `mandatory_urgency`
         gain_change = 0.0 + (0.0 if mandatory else (lane_t - lane_c) / v_d - lc_cost)
-        w = _nan_min(_nan_max(type_w[i], 0.0), 1.0)
+        w = nan_min(nan_max(type_w[i], 0.0), 1.0)
         for row in range(N_FOLLOWER):
             a_f = a_plan[row]
             c2 = 0.5 * (a_change - a_f)
@@ -129,8 +114,8 @@ def solve_pairs(v_e_all, v_f_all, rear_gap_all, front_gap_all, leader_v_all, own
             leaves[i, row, EGO_KEEP] = leaves_row
             for col in range(N_EGO):
                 acc_e, acc_f = accel[0, i, row, col], accel[1, i, row, col]
-                end_e = _nan_max(v_e + acc_e * h, 0.0)
-                end_f = _nan_max(v_f + acc_f * h, 0.0)
+                end_e = nan_max(v_e + acc_e * h, 0.0)
+                end_f = nan_max(v_f + acc_f * h, 0.0)
                 speed_end[0, i, row, col] = end_e
                 speed_end[1, i, row, col] = end_f
                 off_e, off_f = abs(end_e - v_d), abs(end_f - v_d)  # |v' - v_d| of Eq 20 and of Eq 22's ΔV [m/s]

@@ -3,33 +3,18 @@ vehicles for what `record_lanes`, `record_zone`, `record_ttc(merge_zone_ttc(...)
 do, in their float operations and order (tests/test_recorder_kernel.py checks it bit for bit).
 
 Imported only where an episode records; numba caches the machine code beside this file. No fast-math. Every
-constant comes in as an argument, so the loop freezes no value of another module.
+constant comes in as an argument; the NaN-propagating min and max are `compiled_ops`' (in the digest below).
 """
 
 from __future__ import annotations
 
 from trustmarl_cli.compiled import cached_jit
+from trustmarl_cli.compiled_ops import nan_max, nan_min
 
 # numba freezes the values above into its cached code but checks only this file: the digest of those values
 # keeps the cache honest (trustmarl_cli.compiled; tests/test_compiled_cache.py names the new one after an edit).
-FROZEN_VALUES_DIGEST = "4f53cda18c2baa0c"
+FROZEN_VALUES_DIGEST = "a58640ec67de72b6"
 _jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
-
-
-@_jit(inline="always")
-def _minimum(a, b):
-    """np.minimum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a < b else b
-
-
-@_jit(inline="always")
-def _maximum(a, b):
-    """np.maximum of two floats: NaN if either is NaN."""
-    if a != a or b != b:
-        return a + b
-    return a if a > b else b
 
 
 @_jit
@@ -52,11 +37,11 @@ def decision_pass(slots, corridor, x, speed, leader, leader_gap, encounter, acce
         x_start = zone_last_x[s]
         if x_start != x_start:
             x_start = x_end
-        low = _minimum(x_start, x_end)
-        high = _maximum(x_start, x_end)
+        low = nan_min(x_start, x_end)
+        high = nan_max(x_start, x_end)
         moved = high - low
         if moved > 1e-9:
-            share = _maximum(_minimum(high, zone_end) - _maximum(low, zone_start), 0.0) / moved
+            share = nan_max(nan_min(high, zone_end) - nan_max(low, zone_start), 0.0) / moved
         else:
             share = 1.0 if (x_end >= zone_start and x_end <= zone_end) else 0.0
         total, squares, steps = jerk_sum[s], jerk_sq_sum[s], jerk_count[s]
@@ -72,8 +57,8 @@ def decision_pass(slots, corridor, x, speed, leader, leader_gap, encounter, acce
         closing = speed[v] - leader_speed
         ttc = float("inf")
         if x_end >= ttc_start and x_end <= ttc_end and closing > 1e-6:
-            ttc = _maximum(leader_gap[v], 0.0) / closing
-        min_ttc[s] = _minimum(min_ttc[s], ttc)
+            ttc = nan_max(leader_gap[v], 0.0) / closing
+        min_ttc[s] = nan_min(min_ttc[s], ttc)
         # record_encounters
         if encounter[v]:
             merge_encounters[s] += 1
