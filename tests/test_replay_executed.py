@@ -31,9 +31,9 @@ from trustmarl_cli.train.curriculum import run_training_episode
 from trustmarl_cli.train.env import ArrayEnv, pre_squash
 
 
-def _tiny_job(method="trust-marl", interval=0.1, learned_games="gate-every-proposal"):
+def _tiny_job(method="trust-marl", interval=0.1, learned_games="gate-every-proposal", bound="safe"):
     return _job(method=method, penetration=70.0, density=1200, warmup_s=30, duration_s=40, max_drain_s=0,
-                policy_decision_interval_s=interval, learned_games=learned_games)
+                policy_decision_interval_s=interval, learned_games=learned_games, learned_accel_bound=bound)
 
 
 class RecordingEnv(ArrayEnv):
@@ -66,9 +66,12 @@ def _column(log, name):
 def test_replay_holds_the_realised_accelerations_and_the_executed_lateral_codes():
     # No update: the buffer holds exactly the rows of the episode, in order. A range above the CAVs' vType
     # accel (idm.MAX_ACCEL) shows SUMO's clip; the default range ends at it.
-    config = LearnerConfig(replay_capacity=50_000, batch_size=16, warmup_steps=10**9, accel_max_mps2=1.5)
+    # The clip (0.4.4's mapping) sends proposals beyond the bound as the bound, so the clips show in what ran;
+    # the range mapping's replay is tested in tests/test_action_mapping.py.
+    config = LearnerConfig(replay_capacity=50_000, batch_size=16, warmup_steps=10**9, accel_max_mps2=1.5,
+                           accel_mapping="clip")
     learner = build_learner("masac", OBSERVATION_LAYOUT, config, seed=0)
-    env = RecordingEnv(_tiny_job(), config.max_neighbours, config.accel_range)
+    env = RecordingEnv(_tiny_job(bound="idm"), config.max_neighbours, config.accel_range, accel_mapping="clip")
     stats = run_training_episode(env, learner)
     log, buffer = env.log, learner.buffer
     rows = buffer.total
@@ -125,7 +128,7 @@ class SpyingSession:
 
 def test_a_game_cap_holds_at_every_policy_step_until_the_next_game_step():
     # every proposal a game (not only the ones MOBIL shares), so that many plans bind
-    env = ArrayEnv(_tiny_job(interval=0.1, learned_games="every-proposal"))
+    env = ArrayEnv(_tiny_job(interval=0.1, learned_games="every-proposal", bound="idm"), accel_mapping="clip")  # sent = asked
     decision = env.reset()
     stepper = env.episode.stepper
     spy = SpyingSession(env.episode.session, lambda: stepper)

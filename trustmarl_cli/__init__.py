@@ -1,3 +1,3 @@
 """Trust-MARL experiment orchestration on SUMO."""
 
-__version__ = "0.4.4"
+__version__ = "0.5.0"

@@ -2,7 +2,7 @@
 # corridor and a few dozen decisions; published to training/shipped-ci-policies/ (relative to the
 # working directory), never over the shipped policies.
 name: shipped-ci
-methods: [trust-marl, marl, marl-gt, noncoop-marl]
+methods: [trust-marl, marl-gt, marl, noncoop-marl]
 algorithms: [masac]
 seeds: [0]
 stage: "1"

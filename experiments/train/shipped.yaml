@@ -3,7 +3,7 @@
 # trains them into training/shipped/ and copies each finished policy, its progress and its curves to
 # policies/<method>/ (publish_to). Resumable: rerun to continue.
 name: shipped
-methods: [trust-marl, marl, marl-gt, noncoop-marl]
+methods: [trust-marl, marl-gt, marl, noncoop-marl]
 algorithms: [masac]
 seeds: [0]
 stage: curriculum

@@ -37,6 +37,16 @@ class TrafficState:
 
 
 @dataclass(frozen=True)
+class DecisionAuthority:
+    """What the learned methods' authority metrics need of one decision, one row per CAV (metrics/authority.py)."""
+
+    at_bound: np.ndarray  # bool: the sent proposal lies at its realisable bound (`ActionMapping.send`)
+    idm_accel: np.ndarray  # the CAV's own IDM acceleration on this state (Eqs 1-2) [m/s^2]
+    changed: np.ndarray | None = None  # bool: a lane change was sent; None between game steps (none can run)
+    own_change: np.ndarray | None = None  # bool: ... one the policy proposed where MOBIL wanted none
+
+
+@dataclass(frozen=True)
 class Actions:
     """One row per controlled CAV, in the order of `cav_index`."""
 
@@ -56,6 +66,8 @@ class Actions:
     # keep 0, a gap creation's braking, +inf no bound) [m/s^2]; NaN where no game asked it anything, None:
     # no game. The trust observer judges the CAV by it (`trust.evidence.kept_plan`, Eq 18).
     follower_plan: np.ndarray | None = None
+    # The learned methods' authority inputs (None for every other method).
+    authority: DecisionAuthority | None = None
 
 
 class Controller(Protocol):

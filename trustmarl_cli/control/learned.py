@@ -38,14 +38,18 @@ from pathlib import Path
 
 import numpy as np
 
-from trustmarl_cli.control.base import Actions, TrafficState
+from trustmarl_cli.control.base import Actions, DecisionAuthority, TrafficState
 from trustmarl_cli.control.games_kernel import apply_games_fused, play_games_fused, solve_games_fused
 from trustmarl_cli.control.lane_change_games import approaching_merge, keeps_gaps
 from trustmarl_cli.control.params import EpisodeParams
+from trustmarl_cli.learn.action import at_range_end, onto_range
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
+from trustmarl_cli.metrics.shield import shielded
 from trustmarl_cli.spec import ScenarioSpec
-from trustmarl_cli.spec.models import PolicyRef
-from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, car_following, lane_change_allowed
+from trustmarl_cli.spec.models import PolicyRef, SafeBoundSpec
+from trustmarl_cli.traffic.human_driver import (ACCEL_LANE, LEFT, car_following, lane_change_allowed, leader_speed,
+                                                with_lane_end_obstacle)
+from trustmarl_cli.traffic.safe_following import safe_following_accel
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import AgentRewards
 from trustmarl_cli.trust.update import UniformTrust
@@ -107,15 +111,16 @@ def speed_caps(road, desired_speed: np.ndarray, geometry) -> np.ndarray:
 def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_following_accel: np.ndarray,
                             interval_s: float) -> tuple[np.ndarray, np.ndarray]:
     """[lo, hi] of the accelerations a CAV can realise over one decision interval Δ [m/s^2]
-    (docs/decisions/learning.md, 'Realisable proposals').
+    (docs/decisions/learning.md, 'Realisable proposals' and 'The safety bound').
 
     - Not below standstill: lo = min(−v/Δ, 0).
-    - Not above its own IDM acceleration (Eqs 1-2, `car_following_accel`): under speedMode 27 SUMO keeps a
-      commanded vehicle at or below its car-following model's safe speed, and SUMO's IDM safe speed carries
-      the free-road term a(1 − (v/v_d)^δ), so no command above IDM's acceleration runs.
+    - Not above its car-following bound `car_following_accel`: under `scenario.learned_accel_bound` "idm" its
+      own IDM acceleration (Eqs 1-2; SUMO's IDM safe speed carries the free-road term a(1 − (v/v_d)^δ), so no
+      command above it runs); under "safe" the collision-avoidance bound (`traffic.safe_following`), which SUMO's
+      Krauss safe speed of the learned CAVs' vType backs at every step.
     - Not past its speed cap: hi <= max((v_cap − v)/Δ, 0) (a CAV above its cap is not made to brake by it).
 
-    hi >= lo always: where IDM brakes harder than a stop within Δ needs, the bound is the stop.
+    hi >= lo always: where the bound brakes harder than a stop within Δ needs, the bound is the stop.
     """
     speed = np.asarray(speed, dtype=float)
     lo = np.minimum(-speed / interval_s, 0.0)
@@ -124,16 +129,58 @@ def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_follow
     return lo, hi
 
 
-def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
-    """`realisable_accel_bounds` of the CAVs `cav_index` over the episode's policy decision interval."""
-    road = state.road
+def own_idm_accel(state: TrafficState, cav_index: np.ndarray) -> np.ndarray:
+    """Each CAV's own IDM acceleration towards its leader or the lane end on this state (Eqs 1-2) [m/s^2]: the
+    human model's at its steps, the same IDM for the CAVs in between (a policy interval below 1 s)."""
     if state.human is not None:
-        cf_accel = state.human.car_following_accel[cav_index]
-    else:  # between human-model steps (a policy interval below 1 s): the same IDM, for the CAVs
-        cf_accel = car_following(road, state.params, road.index.neighbors(road.lane))[cav_index]
-    caps = speed_caps(road, state.params.desired_speed, params.scenario.geometry)
-    return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], cf_accel,
-                                   params.scenario.policy_decision_interval_s)
+        return state.human.car_following_accel[cav_index]
+    road = state.road
+    return car_following(road, state.params, road.index.neighbors(road.lane))[cav_index]
+
+
+def collision_free_accel(state: TrafficState, cav_index: np.ndarray, bound: SafeBoundSpec) -> np.ndarray:
+    """`traffic.safe_following.safe_following_accel` of the CAVs `cav_index` towards their own-lane leader, or
+    the end of the acceleration lane as a standing obstacle (so a merger never passes it) [m/s^2]."""
+    road = state.road
+    own = (state.human.own if state.human is not None else road.index.neighbors(road.lane))
+    gap, ahead = with_lane_end_obstacle(road, own.leader_gap, leader_speed(road, own.leader))
+    return safe_following_accel(gap[cav_index], road.speed[cav_index], ahead[cav_index],
+                                reaction_time_s=bound.reaction_time_s, max_decel=bound.max_decel_mps2,
+                                min_gap=bound.min_gap_m)
+
+
+def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
+    """`realisable_accel_bounds` of the CAVs `cav_index` over the episode's policy decision interval, under the
+    scenario's `learned_accel_bound`."""
+    road, scenario = state.road, params.scenario
+    if scenario.learned_accel_bound == "safe":
+        limit = collision_free_accel(state, cav_index, scenario.safe_bound)
+    else:
+        limit = own_idm_accel(state, cav_index)
+    caps = speed_caps(road, state.params.desired_speed, scenario.geometry)
+    return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], limit, scenario.policy_decision_interval_s)
+
+
+@dataclass(frozen=True)
+class ActionMapping:
+    """How the gate turns a policy's acceleration into the one sent (`LearnerConfig.accel_mapping`, learn/action.py):
+    "range" maps `accel_range` onto the state's realisable range, "clip" bounds it into that range."""
+
+    kind: str = "clip"
+    accel_range: tuple[float, float] = (-4.0, 1.0)
+
+    def send(self, accel: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(the acceleration sent, whether it lies at its bound) per CAV; [lo, hi] the realisable range.
+
+        At the bound: "range", within 0.1 m/s^2 of either end of [lo, hi] (so that a policy that always saturates
+        reads near 1); "clip", the clip moved the proposal by more than 0.1 m/s^2 (0.4.4's `bound_share`)."""
+        accel = np.asarray(accel, dtype=float)
+        if self.kind == "range":
+            lo, hi = np.clip(lo, *self.accel_range), np.clip(hi, *self.accel_range)
+            sent = onto_range(np.clip(accel, *self.accel_range), lo, hi, self.accel_range)
+            return sent, at_range_end(sent, lo, hi)
+        sent = np.clip(accel, lo, hi)
+        return sent, shielded(sent, accel)
 
 
 def agent_observations(state: TrafficState, cav_index: np.ndarray, method: LearnedMethod, game_hint: np.ndarray,
@@ -154,9 +201,10 @@ class LateralGate:
     `params` is the episode's (`EpisodeParams`, the object the stepper runs on).
     """
 
-    def __init__(self, method: LearnedMethod, params: EpisodeParams):
+    def __init__(self, method: LearnedMethod, params: EpisodeParams, mapping: ActionMapping | None = None):
         self.method = method
         self.params = params
+        self.mapping = ActionMapping() if mapping is None else mapping  # the policy's (`LearnerConfig.accel_mapping`)
         # The last game step's planned accelerations, by fleet slot (sorted), that cap the policy's until the
         # next game step (docs/decisions/learning.md, 'Game plans hold for their step').
         self._cap_slots = np.zeros(0, dtype=np.int64)
@@ -193,21 +241,24 @@ class LateralGate:
                 accel: np.ndarray) -> Actions:
         """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2].
 
-        The policy's acceleration is first bounded into what the CAV can realise before the next decision
-        (`state_accel_bounds`: not above its IDM acceleration or its speed cap, not below standstill). At a game step the game's planned accelerations of its egos and CAV followers (NaN: no plan) become
-        the cap of those CAVs, by fleet slot; every policy acceleration is min(policy, cap) from then until
-        the next game step replaces the cap, so a plan holds for its whole step at any policy interval.
-        `Actions.proposed_accel` hands the policy's own value to the stepper (shield_share).
+        The policy's acceleration is first turned into one the CAV can realise before the next decision
+        (`state_accel_bounds`: not above its car-following bound or its speed cap, not below standstill), as the
+        policy's `ActionMapping` says: mapped onto that range, or clipped into it. At a game step the game's planned
+        accelerations of its egos and CAV followers (NaN: no plan) become the cap of those CAVs, by fleet slot;
+        every policy acceleration is min(policy, cap) from then until the next game step replaces the cap, so a
+        plan holds for its whole step at any policy interval. `Actions.proposed_accel` hands the mapped policy value
+        to the stepper (shield_share), `Actions.authority` what the authority metrics need (metrics/authority.py).
         """
         n = state.road.x.size
-        # The policy's acceleration, bounded to what SUMO lets the CAV realise over the interval: the proposal
-        # that is sent, compared with what ran (shield_share) and, in training, the bound the actor sees.
-        accel = np.clip(np.asarray(accel, dtype=float), *state_accel_bounds(state, cav_index, self.params))
+        # The policy's acceleration in what SUMO lets the CAV realise over the interval: the proposal that is
+        # sent, compared with what ran (shield_share).
+        lo, hi = state_accel_bounds(state, cav_index, self.params)
+        accel, at_bound = self.mapping.send(accel, lo, hi)
         lateral = np.zeros(n, dtype=np.int8)
         slots = state.slot[cav_index]
         if state.human is None:  # lane changes only at the human-model (game) steps; the last plan still caps
             return Actions(accel=np.fmin(accel, self.cap_of(slots)), lateral=lateral[cav_index], proposed_accel=accel,
-                           ramp=True)
+                           ramp=True, authority=DecisionAuthority(at_bound, own_idm_accel(state, cav_index)))
         road = state.road
         want = np.zeros(n, dtype=np.int8)
         want[cav_index] = proposed
@@ -229,8 +280,14 @@ class LateralGate:
             lateral[cav_index] = np.where(self._margins_hold(state, cav_index, want[cav_index]), want[cav_index], 0)
         cap = plan[cav_index]
         self._hold_cap(slots, cap)
-        return Actions(accel=np.fmin(accel, cap), lateral=lateral[cav_index], n_games=n_games,
-                       n_cooperative_games=n_coop, proposed_accel=accel, ramp=True, follower_plan=follower_plan)
+        sent = lateral[cav_index]
+        # The policy's own change: it proposed the change that ran, where it is no forced merge and MOBIL
+        # (nominal, the human model's wish for the CAV) wanted none.
+        own_change = (sent != 0) & (sent == proposed) & ~merging[cav_index] & (state.human.lateral[cav_index] == 0)
+        authority = DecisionAuthority(at_bound, state.human.car_following_accel[cav_index], sent != 0, own_change)
+        return Actions(accel=np.fmin(accel, cap), lateral=sent, n_games=n_games,
+                       n_cooperative_games=n_coop, proposed_accel=accel, ramp=True, follower_plan=follower_plan,
+                       authority=authority)
 
     def _play(self, state: TrafficState, cav_index: np.ndarray, egos: np.ndarray, planners: np.ndarray,
               want: np.ndarray, plan: np.ndarray, lateral: np.ndarray,
@@ -333,7 +390,7 @@ class LearnedController:
                                                    expect_layout=OBSERVATION_LAYOUT)
         self.runner.reset(0)
         self.params = params
-        self.gate = LateralGate(self.method, params)
+        self.gate = LateralGate(self.method, params, ActionMapping(self.runner.accel_mapping, self.runner.accel_range))
         self.decision_interval_s = params.scenario.policy_decision_interval_s
 
     def act(self, state: TrafficState, cav_index: np.ndarray) -> Actions:
@@ -344,5 +401,6 @@ class LearnedController:
         return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
 
 
-__all__ = ["LEARNED_METHODS", "LearnedController", "LateralGate", "agent_observations", "method_rewards",
-           "realisable_accel_bounds", "speed_caps", "state_accel_bounds"]
+__all__ = ["LEARNED_METHODS", "ActionMapping", "LearnedController", "LateralGate", "agent_observations",
+           "collision_free_accel", "method_rewards", "own_idm_accel", "realisable_accel_bounds", "speed_caps",
+           "state_accel_bounds"]

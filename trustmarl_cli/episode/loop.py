@@ -12,6 +12,7 @@ import pyarrow as pa
 import trustmarl_cli
 from trustmarl_cli.control import build_controller
 from trustmarl_cli.control.base import Controller
+from trustmarl_cli.control.learned import LEARNED_METHODS
 from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.tables import EpisodeOutputs, build_tables
@@ -23,6 +24,7 @@ from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_ve
 from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs
 from trustmarl_cli.sim.session import SumoSession
 from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.spec.models import SafeBoundSpec
 from trustmarl_cli.traffic.demand import DemandPlan, plan_demand
 
 DEMAND_STREAM = 1  # SeedSequence stream of arrivals, vehicle types and driver traits
@@ -34,6 +36,15 @@ def plan_job_demand(job: JobSpec, end_s: float) -> DemandPlan:
     return plan_demand(rng, density_vph=job.density, penetration_pct=job.penetration,
                        ramp_share=scenario.ramp_share, end_s=end_s, population=scenario.drivers,
                        profile=scenario.demand_profile, penetration_schedule=scenario.penetration_schedule)
+
+
+def learned_cav_bound(job: JobSpec) -> SafeBoundSpec | None:
+    """The collision-avoidance bound whose vType the job's CAVs get (a learned method under
+    `scenario.learned_accel_bound` "safe", sim/scenario.py `_vtype`); None: the IDM vType."""
+    scenario = job.scenario
+    if job.method in LEARNED_METHODS and scenario.learned_accel_bound == "safe":
+        return scenario.safe_bound
+    return None
 
 
 def drive(stepper: EpisodeStepper, controller: Controller) -> float:
@@ -75,7 +86,7 @@ class OpenEpisode:
         self.recorder.reserve(self.plan.size)
         self._tmp = tempfile.TemporaryDirectory(prefix="trustmarl-")
         self.workdir = Path(self._tmp.name)
-        write_inputs(job, self.plan, self.lanes, self.workdir)
+        write_inputs(job, self.plan, self.lanes, self.workdir, learned_cav_bound(job))
         self.session = SumoSession(sumo_arguments(job, net, self.workdir, self.clock.hard_end_s + 1.0))
         self._controller_interval_s = controller_interval_s
         self._rewards_every_step = rewards_every_step
@@ -120,7 +131,7 @@ class OpenEpisode:
             wall_time_s=time.perf_counter() - self.started, code_version=trustmarl_cli.__version__,
             sumo_version=sumo_version(), trust_means=self.stepper.totals.episode_means(),
             trust_intervals=self.stepper.totals.interval_columns(),
-            shield_share=self.stepper.shield.window_share,
+            shield_share=self.stepper.shield.window_share, authority=self.stepper.authority.collection_window(),
         )
         if self.stepper.timespace is not None:  # an optional table (metrics/schema.py OPTIONAL_TABLES)
             tables["timespace"] = self.stepper.timespace.table(job.job_id)

@@ -35,6 +35,7 @@ from trustmarl_cli.control.params import EpisodeParams
 from trustmarl_cli.errors import SimulationError, SpecError
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.safety import closing_ttc, time_to_reach, ttc_zone_bounds
+from trustmarl_cli.metrics.authority import AuthorityCounts
 from trustmarl_cli.metrics.shield import ShieldCounts
 from trustmarl_cli.metrics.timespace import TimespaceRecorder
 from trustmarl_cli.metrics.trust_totals import TrustTotals
@@ -216,6 +217,7 @@ class _Probe:
     slots: np.ndarray
     speed: np.ndarray  # v(t) [m/s]
     proposed: np.ndarray  # the policy's acceleration [m/s^2]
+    idm_accel: np.ndarray | None = None  # the CAVs' own IDM accelerations on the decision's state [m/s^2]
 
 
 @dataclass(frozen=True)
@@ -226,6 +228,7 @@ class ExecutedAccel:
     slots: np.ndarray
     realised: np.ndarray  # (v(t+Δ) − v(t))/Δ [m/s^2]; NaN where the vehicle was not read at t+Δ
     proposed: np.ndarray  # the policy's acceleration [m/s^2]
+    idm_accel: np.ndarray | None = None  # the CAVs' own IDM accelerations on the decision's state [m/s^2]
 
 
 class EpisodeStepper:
@@ -259,6 +262,7 @@ class EpisodeStepper:
         # The learned methods' proposals against what ran (metrics/shield.py): the realised acceleration of a
         # decision is its speed change up to the next decision, read from the speeds `observe` reads anyway.
         self.shield = ShieldCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s)
+        self.authority = AuthorityCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s)
         self._probe: _Probe | None = None
         self._executed: ExecutedAccel | None = None
         self._ramp: _Ramp | None = None  # the learned CAVs' accelerations ramping to the last decision's
@@ -446,6 +450,8 @@ class EpisodeStepper:
             realised = self._ramp.command_for(probe.slots, realised)
         self._executed = ExecutedAccel(probe.time_s, probe.slots, realised, probe.proposed)
         self.shield.add(probe.time_s, realised, probe.proposed)
+        if probe.idm_accel is not None:
+            self.authority.add_realised(probe.time_s, realised, probe.idm_accel)
 
     def take_executed(self) -> ExecutedAccel | None:
         """What ran at the last proposed decision (read at the decision after it), once; None when not read
@@ -465,8 +471,12 @@ class EpisodeStepper:
         ramp = self._ramped(actions, cav_index.size)
         if actions is not None and actions.proposed_accel is not None and cav_index.size:
             self._executed = None  # the last one, if nobody took it, is not this decision's
+            authority = actions.authority
             self._probe = _Probe(state.time_s, state.slot[cav_index], state.road.speed[cav_index],
-                                 np.asarray(actions.proposed_accel, dtype=float))
+                                 np.asarray(actions.proposed_accel, dtype=float),
+                                 None if authority is None else authority.idm_accel)
+            if authority is not None:
+                self.authority.add_decision(state.time_s, authority.at_bound, authority.changed, authority.own_change)
         human = state.human
         if human is None:  # between human-model steps only the CAVs' accelerations are commanded
             self._apply_between(pending, cav_index, actions, ramp)

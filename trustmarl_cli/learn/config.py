@@ -13,6 +13,8 @@ import json
 import math
 from dataclasses import asdict, dataclass, fields
 
+from trustmarl_cli.learn.action import ACCEL_MAPPINGS
+
 N_LATERAL = 3  # lateral action indices: 0 keep, 1 left (+1 lane), 2 right (-1 lane) (Section 3.1.2)
 
 
@@ -54,6 +56,11 @@ class LearnerConfig:
     accel_max_mps2: float = 1.0
     """Upper end of a_long: IDM's maximum acceleration a (Table 2), the CAV vType's `accel`, so that SUMO
     never clips a command (docs/decisions/learning.md, 'Action range') [m/s^2]."""
+    accel_mapping: str = "range"
+    """How a_long becomes the acceleration sent (learn/action.py): "range" maps the action range affinely onto
+    the CAV's realisable range of the state, so every action runs as proposed (0.5.0 on); "clip" bounds it
+    into that range with a straight-through gradient (0.4.1-0.4.4; a config without the key, written before
+    0.5.0, reads as "clip"). docs/decisions/learning.md, 'The policy chooses inside its bound' [-]."""
     grad_clip: float = 10.0
     """Ours: global gradient-norm clip of every optimizer step [-]."""
     # SAC
@@ -104,6 +111,7 @@ class LearnerConfig:
             "warmup_steps": self.warmup_steps >= 0,
             "accel_min_mps2": math.isfinite(self.accel_min_mps2) and self.accel_min_mps2 < self.accel_max_mps2,
             "accel_max_mps2": math.isfinite(self.accel_max_mps2),
+            "accel_mapping": self.accel_mapping in ACCEL_MAPPINGS,
             "grad_clip": self.grad_clip > 0.0,
             "init_alpha": self.init_alpha > 0.0,
             "lateral_entropy_ratio": 0.0 <= self.lateral_entropy_ratio <= 1.0,
@@ -136,7 +144,8 @@ class LearnerConfig:
         """Inverse of `to_dict`; unknown keys are an error (ValueError naming them).
 
         A config written before 0.4.0 has the symmetric bound `a_max_mps2` instead of the range: it
-        becomes [-a_max, a_max], so that its policies load and act as they were trained.
+        becomes [-a_max, a_max]; one written before 0.5.0 has no `accel_mapping` and clips. So old policies
+        load and act as they were trained.
         """
         values = dict(values)
         if "a_max_mps2" in values:
@@ -144,6 +153,7 @@ class LearnerConfig:
                 raise ValueError("LearnerConfig: a_max_mps2 (before 0.4.0) together with accel_min/max_mps2")
             a_max = float(values.pop("a_max_mps2"))
             values.update(accel_min_mps2=-a_max, accel_max_mps2=a_max)
+        values.setdefault("accel_mapping", "clip")  # written before 0.5.0: its policies bound by clipping
         known = {f.name for f in fields(LearnerConfig)}
         unknown = sorted(set(values) - known)
         if unknown:

@@ -30,7 +30,7 @@ class PolicyRunner:
     """
 
     def __init__(self, actor, accel_range: tuple[float, float], layout: ObservationLayout, threads: int = 1,
-                 history_k: int = LearnerConfig.history_k):
+                 history_k: int = LearnerConfig.history_k, accel_mapping: str = LearnerConfig.accel_mapping):
         import torch  # lazily: only the weights come from torch
         from threadpoolctl import threadpool_limits
 
@@ -56,6 +56,8 @@ class PolicyRunner:
         self._head = [(np.ascontiguousarray(weights[f"{name}.weight"].T), weights[f"{name}.bias"]) for name in linear]
         lo, hi = accel_range  # a = mid + half tanh(u) (networks.squash), in float32 as the weights
         self._accel_mid, self._accel_half = np.float32(0.5 * (hi + lo)), np.float32(0.5 * (hi - lo))
+        self.accel_range = (float(lo), float(hi))
+        self.accel_mapping = accel_mapping  # how the gate turns the action into what is sent (learn/action.py)
         self.layout = layout
         self.hidden_size = actor.encoder.hidden
         self.history_k = int(history_k)
@@ -72,7 +74,7 @@ class PolicyRunner:
         actor = Actor(ckpt.spec.layout.dim, ckpt.spec.config.hidden)
         actor.load_state_dict(ckpt.state["actor"])
         return PolicyRunner(actor, ckpt.spec.config.accel_range, ckpt.spec.layout, threads,
-                            history_k=ckpt.spec.config.history_k)
+                            history_k=ckpt.spec.config.history_k, accel_mapping=ckpt.spec.config.accel_mapping)
 
     def reset(self, n_slots: int = 0) -> None:
         """A new episode: every window forgotten (`n_slots` is a sizing hint, unused)."""

@@ -76,6 +76,12 @@ EPISODES_SCHEMA = pa.schema(
         # Share of the learned CAVs' decisions of the collection window whose realised acceleration differs from
         # the policy's by more than 0.1 m/s^2 (metrics/shield.py); NaN for the other methods (version 0.4.0)
         ("shield_share", pa.float64()),
+        # The learned CAVs' authority over the collection window (metrics/authority.py); NaN for the other methods
+        # (version 0.5.0): sent accelerations at their realisable bound, RMS of realised minus own-IDM
+        # acceleration [m/s^2], executed lane changes that were the policy's own
+        ("bound_share", pa.float64()),
+        ("accel_vs_idm_rms_mps2", pa.float64()),
+        ("policy_lane_change_share", pa.float64()),
     ]
 )
 
@@ -176,18 +182,21 @@ TABLE_SCHEMAS: dict[str, pa.Schema] = {
     "timespace": TIMESPACE_SCHEMA,
 }
 
-ADDED_COLUMNS: dict[str, dict[str, object]] = {"episodes": {"shield_share": float("nan")}}
+ADDED_COLUMNS: dict[str, dict[str, object]] = {"episodes": {
+    "shield_share": float("nan"),  # 0.4.0
+    "bound_share": float("nan"), "accel_vs_idm_rms_mps2": float("nan"), "policy_lane_change_share": float("nan"),  # 0.5.0
+}}
 """Columns added to a table after results were first written, with the value a file written before them
 reads as. Such a file still conforms (run/store.py `check_table_files`) and loads (report/load.py) where its
-columns are the table's without these, in order; new files always hold them (docs/metrics.md)."""
+columns are the table's less some of these, in order; new files always hold them (docs/metrics.md)."""
 
 
-def without_added_columns(table: str) -> pa.Schema:
-    """The schema of `table` as files written before its ADDED_COLUMNS hold it."""
-    schema = TABLE_SCHEMAS[table]
-    for name in ADDED_COLUMNS.get(table, {}):
-        schema = schema.remove(schema.get_field_index(name))
-    return schema
+def written_before_added_columns(found: pa.Schema, table: str) -> bool:
+    """Whether `found` is the schema of `table` less some of its ADDED_COLUMNS, as a file written before they were
+    added holds it (the others in the table's order)."""
+    added = ADDED_COLUMNS.get(table, {})
+    kept = [column for column in TABLE_SCHEMAS[table] if column.name in found.names or column.name not in added]
+    return found.equals(pa.schema(kept), check_metadata=False)
 
 
 OPTIONAL_TABLES: frozenset[str] = frozenset({"timespace"})

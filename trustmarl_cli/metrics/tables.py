@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
+from trustmarl_cli.metrics.authority import AUTHORITY_COLUMNS
 from trustmarl_cli.metrics.recorder import VehicleRecorder
 from trustmarl_cli.metrics.recovery import recovery_time
 from trustmarl_cli.metrics.schema import EPISODES_SCHEMA, FLOWS_SCHEMA, TRUST_SCHEMA, VEHICLES_SCHEMA
@@ -227,10 +228,11 @@ def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
                  routes: RouteGeometry, simulated_s: float, wall_time_s: float, code_version: str, sumo_version: str,
                  trust_means: dict[str, float] | None = None,
                  trust_intervals: dict[str, np.ndarray] | None = None,
-                 shield_share: float = float("nan")) -> dict[str, pa.Table]:
+                 shield_share: float = float("nan"), authority: dict[str, float] | None = None) -> dict[str, pa.Table]:
     """The four tables of one episode; without trust results the reward columns are NaN and `trust` is empty.
 
-    `shield_share`: the learned methods' share of shielded decisions (metrics/shield.py); NaN for the others.
+    `shield_share`: the learned methods' share of shielded decisions (metrics/shield.py); `authority`: their
+    `AuthorityCounts.collection_window()` (metrics/authority.py); NaN for the others.
     """
     vehicles = vehicle_columns(job, roster, recorder, sumo_out, routes)
     flows = flow_rows(job, sumo_out.loops)
@@ -239,6 +241,8 @@ def build_tables(*, job: JobSpec, roster: Roster, recorder: VehicleRecorder, sum
     episode.update(trust_means or {})
     episode.update(recovery_columns(job, flows))
     episode["shield_share"] = float(shield_share)
+    episode.update({name: float("nan") for name in AUTHORITY_COLUMNS})
+    episode.update(authority or {})
     n_vehicles = len(vehicles["vehicle_id"])
     n_flows = len(flows["group"])
     trust = trust_intervals or {name: [] for name in TRUST_SCHEMA.names if name != "job_id"}

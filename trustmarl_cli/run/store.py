@@ -41,7 +41,7 @@ from trustmarl_cli.metrics.schema import (
     PARTITION_SCHEMA,
     REQUIRED_TABLES,
     TABLE_SCHEMAS,
-    without_added_columns,
+    written_before_added_columns,
 )
 from trustmarl_cli.spec.models import JobSpec
 
@@ -206,8 +206,7 @@ def _check_footer(path: Path, table: str, job_id: str) -> tuple[pq.FileMetaData 
         return None, Problem(path, f"not a readable Parquet file ({first_line(exc)})", job_id)
     expected = TABLE_SCHEMAS[table]
     # A file written before a column was added (metrics/schema.py ADDED_COLUMNS) is a finished job all the same.
-    if not found.equals(expected, check_metadata=False) and not found.equals(without_added_columns(table),
-                                                                             check_metadata=False):
+    if not found.equals(expected, check_metadata=False) and not written_before_added_columns(found, table):
         other = [name for name, schema in TABLE_SCHEMAS.items() if found.equals(schema, check_metadata=False)]
         if other:
             return None, Problem(path, f"holds a {other[0]} table, not {table}", job_id)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.spec.models import SafeBoundSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.demand import DemandPlan
 
@@ -22,23 +23,35 @@ GROUP_OFFSETS_M = {  # where each flow-detector group sits, relative to its refe
     "bottleneck": 50.0,  # after the end of the acceleration lane
     "downstream": -200.0,  # before the end of the mainline
 }
-def _vtype(type_id: str, desired_speed: float, time_headway: float, max_accel: float, color: str) -> str:
+def _vtype(type_id: str, desired_speed: float, time_headway: float, max_accel: float, color: str,
+           safe_bound: SafeBoundSpec | None = None) -> str:
+    """One vehicle's vType: IDM with its traits (Eqs 1-2, Table 2), or, for a CAV of a learned method under
+    `scenario.learned_accel_bound` "safe", Krauss with sigma 0, decel b and tau ρ of `safe_bound`, whose safe
+    speed is collision avoidance only, so that SUMO's safe-speed check (speedMode 27) lets through any command
+    the bound allows (docs/decisions/learning.md, 'The safety bound')."""
     # lcCooperativeSpeed 0: SUMO's LC2013 would otherwise make every follower
     # slow down for a merging vehicle; yielding is the driver model's choice.
+    if safe_bound is None:
+        model = (f'carFollowModel="IDM" accel="{max_accel:.4f}" decel="{idm.COMFORT_DECEL}" '
+                 f'emergencyDecel="{EMERGENCY_DECEL}" tau="{time_headway:.4f}" minGap="{idm.MIN_GAP}" delta="{idm.DELTA}"')
+    else:
+        model = (f'carFollowModel="Krauss" sigma="0" accel="{max_accel:.4f}" decel="{safe_bound.max_decel_mps2:.4f}" '
+                 f'emergencyDecel="{EMERGENCY_DECEL}" tau="{safe_bound.reaction_time_s:.4f}" '
+                 f'minGap="{safe_bound.min_gap_m:.4f}"')
     return (
-        f'    <vType id="{type_id}" carFollowModel="IDM" accel="{max_accel:.4f}" decel="{idm.COMFORT_DECEL}" '
-        f'emergencyDecel="{EMERGENCY_DECEL}" tau="{time_headway:.4f}" minGap="{idm.MIN_GAP}" delta="{idm.DELTA}" '
+        f'    <vType id="{type_id}" {model} '
         f'maxSpeed="{desired_speed:.4f}" speedFactor="1" speedDev="0" length="{VEHICLE_LENGTH_M}" '
         f'lcCooperativeSpeed="0" lcAssertive="2" color="{color}"/>\n'
     )
 
 
-def write_demand(path: Path, plan: DemandPlan) -> None:
+def write_demand(path: Path, plan: DemandPlan, cav_safe_bound: SafeBoundSpec | None = None) -> None:
     """One vehicle, with a vType of its own traits, per planned arrival.
 
     Giving SUMO the traits at insertion (rather than setting them after
     departure) avoids the hard speed cut that setMaxSpeed would cause, and
-    keeps every trait a function of the job's seed alone.
+    keeps every trait a function of the job's seed alone. `cav_safe_bound`: the CAVs' vType is the
+    collision-avoidance one (`_vtype`); None: IDM like every other vehicle.
     """
     lines = ['<?xml version="1.0" encoding="UTF-8"?>\n<routes>\n']
     lines.append(f'    <route id="r_main" edges="{" ".join(MAINLINE_ROUTE)}"/>\n')
@@ -46,7 +59,8 @@ def write_demand(path: Path, plan: DemandPlan) -> None:
     traits = plan.traits
     for k, veh_id in enumerate(plan.vehicle_id):
         color = "cyan" if plan.is_cav[k] else "yellow"
-        lines.append(_vtype(f"t_{veh_id}", traits.desired_speed[k], traits.time_headway[k], traits.max_accel[k], color))
+        lines.append(_vtype(f"t_{veh_id}", traits.desired_speed[k], traits.time_headway[k], traits.max_accel[k], color,
+                            cav_safe_bound if plan.is_cav[k] else None))
         route, lane = ("r_ramp", "0") if plan.is_ramp[k] else ("r_main", "random")
         lines.append(
             f'    <vehicle id="{veh_id}" type="t_{veh_id}" route="{route}" depart="{plan.depart_s[k]:.1f}" '
@@ -129,8 +143,9 @@ def sumo_arguments(job: JobSpec, net: Path, workdir: Path, end_s: float) -> list
     ]
 
 
-def write_inputs(job: JobSpec, plan: DemandPlan, lanes: dict[str, LaneGeometry], workdir: Path) -> None:
-    """The demand and detector files of one job into `workdir`."""
-    write_demand(workdir / "demand.rou.xml", plan)
+def write_inputs(job: JobSpec, plan: DemandPlan, lanes: dict[str, LaneGeometry], workdir: Path,
+                 cav_safe_bound: SafeBoundSpec | None = None) -> None:
+    """The demand and detector files of one job into `workdir` (`cav_safe_bound`: `write_demand`'s)."""
+    write_demand(workdir / "demand.rou.xml", plan, cav_safe_bound)
     detectors = plan_detectors(lanes, job.scenario.geometry.detector_spacing_m)
     write_detectors(workdir / "detectors.add.xml", detectors, job.scenario.detector_period_s, "loops.xml")

@@ -198,6 +198,21 @@ class TrustSpec(_Frozen):
     evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
 
 
+class SafeBoundSpec(_Frozen):
+    """The collision-avoidance bound of the learned methods' CAVs (traffic/safe_following.py; issue 28,
+    docs/decisions/learning.md 'The safety bound'). Sources, none from the evaluation metrics."""
+
+    reaction_time_s: float = Field(
+        1.0, gt=0.0, le=3.0, description="ρ: how long the follower holds its command before it brakes; SUMO's "
+        "default vType tau (1.0 s), the Krauss reaction time of the learned CAVs' vType [s]",
+    )
+    max_decel_mps2: float = Field(
+        4.0, gt=0.0, le=9.0, description="b: how hard leader and follower brake in the worst case; Table 2's "
+        "b_safe (the learners' lower action bound) [m/s^2]",
+    )
+    min_gap_m: float = Field(2.0, ge=0.0, le=20.0, description="s0 left when both have stopped; Table 2's IDM s0 [m]")
+
+
 class TimespaceSpec(_Frozen):
     """Speeds for the report's time-space diagram of the merge zone (docs/decisions/report.md).
 
@@ -347,6 +362,13 @@ class ScenarioSpec(_Frozen):
         "every-proposal: every proposal plays, with its plans (0.4.1). docs/decisions/learning.md, 'Which "
         "proposals play a game'",
     )
+    learned_accel_bound: Literal["safe", "idm"] = Field(
+        "safe", description="the car-following bound of the learned methods' CAVs. safe: any acceleration that "
+        "keeps them collision-free (safe_bound; their SUMO vType is Krauss with decel b and tau ρ, whose safe speed "
+        "is collision avoidance only); idm: not above their own IDM acceleration (0.4.4; their vType is IDM, whose "
+        "safe speed carries IDM's free-road term). docs/decisions/learning.md, 'The safety bound'",
+    )
+    safe_bound: SafeBoundSpec = Field(default_factory=SafeBoundSpec)
     policy_decision_interval_s: float = Field(
         1.0, gt=0.0, le=5.0,
         description="decision interval of the learned methods: acceleration and lane change together; unset: "

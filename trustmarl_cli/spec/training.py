@@ -70,6 +70,7 @@ class LearnerOverrides(_Frozen):
     warmup_steps: int | None = None
     accel_min_mps2: float | None = None
     accel_max_mps2: float | None = None
+    accel_mapping: Literal["range", "clip"] | None = None
     grad_clip: float | None = None
     init_alpha: float | None = None
     lateral_entropy_ratio: float | None = None

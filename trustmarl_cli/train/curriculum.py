@@ -227,17 +227,15 @@ def run_training_episode(env, learner) -> dict[str, float]:
 def _training_episode(env, learner) -> dict[str, float]:
     from trustmarl_cli.learn.replay import AgentSteps
     from trustmarl_cli.learn.window import ObservationWindows
-    from trustmarl_cli.metrics.shield import shielded
-    from trustmarl_cli.train.env import outcomes, pre_squash
+    from trustmarl_cli.train.env import outcomes, stored_raw_accel
 
     windows = ObservationWindows(learner.config.history_k, learner.layout.dim)
     decision = env.reset()
-    total, common, count, updates, sums, bounded = 0.0, 0.0, 0, 0, {}, 0
+    total, common, count, updates, sums = 0.0, 0.0, 0, 0, {}
     while decision.slots.size:
         keys = decision.slots.tolist()
         window, valid = windows.push(decision.slots, decision.obs)  # agents absent now are forgotten
         lateral, accel, extras = learner.act(window, decision.mask, valid)
-        bounded += int(np.sum(shielded(np.clip(accel, decision.accel_lo, decision.accel_hi), accel)))
         following = env.step(lateral, accel)
         # The reward of an action is Eq 7 at the next decision; an agent gone by then reached its end, or
         # crashed and gets the crash reward (train/env.py `outcomes`; docs/decisions/learning.md).
@@ -246,7 +244,10 @@ def _training_episode(env, learner) -> dict[str, float]:
         # gate's lateral index and the realised acceleration read back from SUMO, in the learner's range.
         ran = following.executed_accel.astype(np.float32)
         learner.store(AgentSteps(keys=keys, obs=decision.obs, mask=decision.mask, lateral=following.executed_lateral,
-                                 accel=ran, raw_accel=pre_squash(ran, env.accel_range), reward=reward, done=done,
+                                 accel=ran, raw_accel=stored_raw_accel(ran, decision.accel_lo, decision.accel_hi,
+                                                                       extras["raw_accel"], env.accel_range,
+                                                                       env.accel_mapping),
+                                 reward=reward, done=done,
                                  neighbours=decision.neighbours, accel_lo=decision.accel_lo,
                                  accel_hi=decision.accel_hi))
         windows.forget(decision.slots[done])  # a terminal row ends the agent's replay chain: its window too
@@ -264,8 +265,8 @@ def _training_episode(env, learner) -> dict[str, float]:
     stats.update({"episode_reward": total / max(count, 1), "common_return": common / max(count, 1),
                   "agent_steps": float(count), "updates_in_episode": updates,
                   "shield_share": env.episode.stepper.shield.share,
-                  # proposals the realisable bound changed (control.learned.state_accel_bounds), same tolerance
-                  "bound_share": bounded / max(count, 1)})
+                  # bound_share, accel_vs_idm_rms_mps2, policy_lane_change_share (metrics/authority.py)
+                  **env.episode.stepper.authority.episode()})
     return stats
 
 
@@ -324,6 +325,7 @@ def train(spec: TrainingRun, on_episode: Callable[[dict], None] | None = None) -
             job = JobSpec(method=spec.method, penetration=penetration, density=density, seed=episode_seed,
                           scenario=scenario, code_version=trustmarl_cli.__version__)
             env = ArrayEnv(job, learner.config.max_neighbours, learner.config.accel_range,
+                           accel_mapping=learner.config.accel_mapping,
                            gamma=learner.config.gamma)
             started = time.perf_counter()
             before = learner.env_steps

@@ -45,9 +45,10 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from trustmarl_cli.control.learned import (LEARNED_METHODS, LateralGate, agent_observations, method_rewards,
-                                           state_accel_bounds)
+from trustmarl_cli.control.learned import (LEARNED_METHODS, ActionMapping, LateralGate, agent_observations,
+                                           method_rewards, state_accel_bounds)
 from trustmarl_cli.control.params import EpisodeParams
+from trustmarl_cli.learn.action import from_range
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours, to_action_indices, to_lateral_codes
 from trustmarl_cli.episode.loop import OpenEpisode, plan_job_demand
@@ -102,6 +103,23 @@ def outcomes(keys, following: Decision, *, common: bool = False) -> tuple[np.nda
 PRE_SQUASH_CLIP = 1e-6  # the executed action's rescaled value is kept this far inside ±1 before atanh [-]
 
 
+def stored_raw_accel(ran: np.ndarray, lo: np.ndarray, hi: np.ndarray, proposed_u: np.ndarray,
+                     accel_range: tuple[float, float], accel_mapping: str) -> np.ndarray:
+    """The pre-squash u of what ran, the action the on-policy learners score (`AgentSteps.raw_accel`).
+
+    "clip": `pre_squash` of the realised acceleration. "range": the realised acceleration is a position in the
+    decision's realisable range [lo, hi]; its u is `pre_squash` of the a_nom that maps onto it
+    (`learn.action.from_range`), and where the range has no width (hi − lo below 1e-6 m/s^2: every action sends the
+    same) the policy's own drawn u, which is then what ran as much as any other.
+    """
+    if accel_mapping != "range":
+        return pre_squash(ran, accel_range)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    wide = hi - lo > 1e-6
+    nominal = from_range(np.asarray(ran, dtype=float), lo, np.where(wide, hi, lo + 1.0), accel_range)
+    return np.where(wide, pre_squash(nominal, accel_range), np.asarray(proposed_u, dtype=np.float32)).astype(np.float32)
+
+
 def pre_squash(accel: np.ndarray, accel_range: tuple[float, float]) -> np.ndarray:
     """The pre-squash u of an acceleration, inverse of the actor's a = mid + half tanh(u) over `accel_range`
     (mid and half its centre and half-width; ±a_max tanh(u) when symmetric): atanh of the rescaled value,
@@ -116,10 +134,12 @@ class ArrayEnv:
     """The SUMO episode of one job, stepped decision by decision with array actions."""
 
     def __init__(self, job: JobSpec, max_neighbours: int = 8, accel_range: tuple[float, float] | None = None,
-                 *, gamma: float | None = None):
+                 *, gamma: float | None = None, accel_mapping: str | None = None):
         """`accel_range`: the learner's action range (`LearnerConfig.accel_range`; default: LearnerConfig's
         defaults). Actions are clipped into it, and so is the executed acceleration each Decision reports. `gamma`: the learner's
-        discount (default LearnerConfig's), which sizes the reward ending a crashed agent (`crash_reward`)."""
+        discount (default LearnerConfig's), which sizes the reward ending a crashed agent (`crash_reward`).
+        `accel_mapping`: how the gate turns an action into what is sent (`LearnerConfig.accel_mapping`, learn/action.py;
+        default LearnerConfig's)."""
         if job.method not in LEARNED_METHODS:
             raise ValueError(f"method {job.method!r} is not a learned method ({', '.join(LEARNED_METHODS)})")
         self.job = job
@@ -127,6 +147,7 @@ class ArrayEnv:
         self.max_neighbours = max_neighbours
         self.accel_range = tuple(map(float, LearnerConfig().accel_range if accel_range is None else accel_range))
         self.gamma = LearnerConfig().gamma if gamma is None else float(gamma)
+        self.accel_mapping = LearnerConfig().accel_mapping if accel_mapping is None else accel_mapping
         self.crash_reward = float("nan")  # the episode's, set in `reset`
         self.params: EpisodeParams | None = None  # the episode's, built in `reset`
         self.gate: LateralGate | None = None
@@ -148,7 +169,7 @@ class ArrayEnv:
             self.job = JobSpec.model_validate({**dict(self.job), "seed": operator.index(seed)})
         self.close()
         self.params = EpisodeParams.for_scenario(self.job.scenario)  # once per episode: gate and stepper share it
-        self.gate = LateralGate(self.method, self.params)
+        self.gate = LateralGate(self.method, self.params, ActionMapping(self.accel_mapping, self.accel_range))
         self.crash_reward = crash_reward(self.params.trust, self.gamma)
         self._stack = ExitStack()
         self.episode = self._stack.enter_context(

@@ -11,6 +11,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from trustmarl_cli.learn.action import onto_range
 from trustmarl_cli.learn.config import N_LATERAL, LearnerConfig, ObservationLayout
 from trustmarl_cli.learn.networks import Actor, neutral_u, sample_lateral, squash
 from trustmarl_cli.learn.replay import AgentSteps, ReplayBuffer, RolloutStore
@@ -27,6 +28,17 @@ def realisable(accel: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch
     with a plain clamp (gradient 0 beyond) a mean that drifted past the bound would never learn to come back
     (docs/decisions/learning.md, 'Realisable proposals')."""
     return accel + (torch.clamp(accel, min=lo, max=hi) - accel).detach()
+
+
+def sent_accel(accel: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
+    """An acceleration as the gate sends it under the config's `accel_mapping` (learn/action.py): "range" maps the
+    action range onto [lo, hi] (differentiable, the critic's slope scaled by hi − lo), "clip" is `realisable`.
+    Rows without a stored range (±inf: a training state written before the bound) pass unchanged."""
+    if config.accel_mapping != "range":
+        return realisable(accel, lo, hi)
+    bounded = torch.isfinite(lo) & torch.isfinite(hi)
+    mapped = onto_range(accel, torch.where(bounded, lo, 0.0), torch.where(bounded, hi, 0.0), config.accel_range)
+    return torch.where(bounded, mapped, accel)
 
 
 class Learner:

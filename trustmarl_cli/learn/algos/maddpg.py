@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from trustmarl_cli.learn.algos.base import Learner, realisable
+from trustmarl_cli.learn.algos.base import Learner, sent_accel
 from trustmarl_cli.learn.networks import QCritic, gumbel_softmax_hard, neutral_u, rescale, squash
 from trustmarl_cli.learn.replay import Batch
 
@@ -51,7 +51,7 @@ class MADDPG(Learner):
         with torch.no_grad():
             logits, mean, _ = self.target_actor(b.next_window, b.next_valid, b.next_mask)
             lateral_next = gumbel_softmax_hard(logits, cfg.gumbel_temperature, gen)
-            q_next = self.target_q(b, realisable(squash(mean, accel_range), b.next_accel_lo, b.next_accel_hi))
+            q_next = self.target_q(b, sent_accel(squash(mean, accel_range), b.next_accel_lo, b.next_accel_hi, cfg))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (q_next * lateral_next).sum(-1)
 
         # 2. Critics (Lowe Eq 6): regress Q_i(s, a) on y at the action taken.
@@ -60,8 +60,8 @@ class MADDPG(Learner):
         # 3. Actor (Lowe Eq 5): ascend Q_1(s, μ(s)) through the Gumbel-softmax one-hot and tanh(μ).
         logits, mean, _ = self.actor(b.window, b.valid, b.mask)
         lateral = gumbel_softmax_hard(logits, cfg.gumbel_temperature, gen)
-        # valued as the gate sends it, bounded into the realisable range (base.realisable)
-        q = self.critics[0].head(features[0].detach(), realisable(squash(mean, accel_range), b.accel_lo, b.accel_hi))
+        # valued as the gate sends it, in the realisable range (base.sent_accel)
+        q = self.critics[0].head(features[0].detach(), sent_accel(squash(mean, accel_range), b.accel_lo, b.accel_hi, cfg))
         # Regularized towards u_0, the u of 0 m/s^2 (u = 0 when the range is symmetric, as in the reference code).
         actor_loss = -(q * lateral).sum(-1).mean() + ACTION_REGULARIZER * ((mean - neutral_u(accel_range)) ** 2).mean()
         self.optimizer_step(self.actor_opt, actor_loss, self.actor.parameters())

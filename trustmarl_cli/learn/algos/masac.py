@@ -1,9 +1,9 @@
 """MASAC: soft actor-critic (Haarnoja et al. 2018, with automatic temperature) for the hybrid
 action, parameters shared across CAVs, centralized twin critics.
 
-The critics value the acceleration as the gate sends it, bounded into the CAV's realisable range
-(`base.realisable`; replay stores that range), so the actor is never credited for a proposal that would
-not run.
+The critics value the acceleration as the gate sends it, mapped onto (or, for "clip" policies, bounded
+into) the CAV's realisable range (`base.sent_accel`; replay stores that range), so the actor is never
+credited for a proposal that would not run.
 
 The lateral head is categorical and handled in expectation (discrete SAC, Christodoulou 2019);
 the longitudinal head is a squashed Gaussian, reparameterized. The policy factorizes,
@@ -18,7 +18,7 @@ import math
 import torch
 from torch import nn
 
-from trustmarl_cli.learn.algos.base import Learner, realisable
+from trustmarl_cli.learn.algos.base import Learner, sent_accel
 from trustmarl_cli.learn.networks import QCritic, categorical, finite_log_probs, sample_squashed
 from trustmarl_cli.learn.replay import Batch
 
@@ -53,7 +53,7 @@ class MASAC(Learner):
             logits, mean, log_std = self.actor(b.next_window, b.next_valid, b.next_mask)
             probs, log_probs = categorical(logits)
             a_next, _, logp_next = sample_squashed(mean, log_std, accel_range, gen)
-            q_next = self.target_q(b, realisable(a_next, b.next_accel_lo, b.next_accel_hi))
+            q_next = self.target_q(b, sent_accel(a_next, b.next_accel_lo, b.next_accel_hi, cfg))
             soft_q = probs * (q_next - alpha_lat * finite_log_probs(log_probs))
             y = b.reward + cfg.gamma * (1.0 - b.done) * (soft_q.sum(-1) - alpha_long * logp_next)
 
@@ -66,7 +66,7 @@ class MASAC(Learner):
         logits, mean, log_std = self.actor(b.window, b.valid, b.mask)
         probs, log_probs = categorical(logits)
         a_new, _, logp_long = sample_squashed(mean, log_std, accel_range, gen)
-        a_run = realisable(a_new, b.accel_lo, b.accel_hi)  # what the gate would send: Q only ever saw such actions
+        a_run = sent_accel(a_new, b.accel_lo, b.accel_hi, cfg)  # what the gate would send: Q only ever saw such actions
         q_new = torch.min(*[c.head(f.detach(), a_run) for c, f in zip(self.critics, features)])
         p_log_p = probs * finite_log_probs(log_probs)
         actor_loss = ((alpha_lat * p_log_p - probs * q_new).sum(-1) + alpha_long * logp_long).mean()
