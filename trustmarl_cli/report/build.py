@@ -49,6 +49,7 @@ from trustmarl_cli.report.stats import (
     METRICS,
     PAIRED_METRICS,
     RECOVERY_STATUS,
+    ci_half_width,
     complete_cells,
     paired_differences,
     pooled_zero_penetration,
@@ -74,6 +75,7 @@ def paired_csv_name(baseline: str) -> str:
     return "paired_vs_" + "".join(c if c.isalnum() else "_" for c in baseline) + ".csv"
 RECOVERY_CSV = "table4_recovery.csv"
 CAPACITY_CSV = "capacity.csv"
+AUTHORITY_CSV = "learned_authority.csv"
 TRAINING_CSV = "training_curves.csv"
 PAPER_CSV = "paper_vs_measured.csv"
 GRID_PNG = "metrics_grid.png"
@@ -153,6 +155,7 @@ def build_report(
         # The paper's baseline always gets its section (saying so when it is missing); others only when present.
         *(block for baseline in paired_baselines if baseline == BASELINE_METHOD or baseline in methods
           for block in _paired_section(episodes, baseline, level, out_dir)),
+        *_authority_section(episodes, level, out_dir),
         *_recovery_section(episodes, level, out_dir),
         *_demand_section(flows, flow_cell, out_dir),
         *_flow_section(flows, flow_cell, flow_density, flow_penetration, out_dir, colors),
@@ -366,6 +369,49 @@ def _paired_section(episodes: pd.DataFrame, baseline: str, level: float, out_dir
              "0 % cells are left out (every method drives the same traffic there). "
              f"CSV with the interval bounds and both means: [{csv_name}]({csv_name})."),
         table(header, rows),
+    ]
+
+
+AUTHORITY_METRICS = (  # (column, label, digits): the learned methods' authority (metrics/authority.py, shield.py)
+    ("bound_share", "bound_share", 2),
+    ("shield_share", "shield_share", 2),
+    ("accel_vs_idm_rms_mps2", "accel − own IDM, RMS (m/s²)", 2),
+    ("policy_lane_change_share", "policy's own lane changes", 2),
+)
+
+
+def authority_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.DataFrame:
+    """Per learned (method, penetration, density): the mean and CI half-width over seeds of each authority column
+    (rows with a `shield_share`, i.e. the learned methods; columns a file written before them lacks read NaN)."""
+    columns = [name for name, _, _ in AUTHORITY_METRICS if name in episodes.columns]
+    learned = episodes[episodes["shield_share"].notna()] if "shield_share" in columns else episodes.iloc[:0]
+    rows = []
+    for (method, penetration, density), group in learned.groupby(["method", "penetration", "density"], sort=True):
+        row = {"method": method, "penetration": penetration, "density": density, "n_seeds": group["seed"].nunique()}
+        for name in columns:
+            row[f"{name}_mean"] = float(group[name].mean())
+            row[f"{name}_ci_half_width"] = ci_half_width(group[name], level)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _authority_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> list[Block]:
+    summary = authority_summary(episodes, level)
+    if summary.empty:
+        return []
+    summary.to_csv(out_dir / AUTHORITY_CSV, index=False)
+    shown = [(name, label, digits) for name, label, digits in AUTHORITY_METRICS if f"{name}_mean" in summary.columns]
+    rows = [[r["method"], f"{r['penetration']:g}", f"{r['density']:g}", str(r["n_seeds"]),
+             *(_mean_pm(r[f"{name}_mean"], r[f"{name}_ci_half_width"], digits) for name, _, digits in shown)]
+            for _, r in summary.iterrows()]
+    return [
+        Heading("How much of the learned driving is the policy's"),
+        Para("Per learned cell, over the collection window's CAV decisions (docs/metrics.md): `bound_share`, the sent "
+             "acceleration at an end of its realisable range; `shield_share`, what ran differs from what was sent; "
+             "the RMS of the realised acceleration minus the CAV's own IDM acceleration; and the share of executed "
+             f"lane changes the policy proposed where MOBIL wanted none. Mean ± {level * 100:g} % CI over seeds. "
+             f"CSV: [{AUTHORITY_CSV}]({AUTHORITY_CSV})."),
+        table(["Method", "CAV penetration (%)", "Density (veh/h)", "Seeds", *(label for _, label, _ in shown)], rows),
     ]
 
 
