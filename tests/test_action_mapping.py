@@ -87,12 +87,15 @@ def test_the_on_policy_learners_score_the_u_that_maps_onto_what_ran():
 
 def test_authority_counts_split_the_collection_window():
     counts = AuthorityCounts(warmup_s=10.0, end_s=20.0)
-    counts.add_decision(5.0, np.array([True, True]), np.array([True, False]), np.array([True, False]))
-    counts.add_decision(15.0, np.array([False, True]), np.array([True, True]), np.array([False, True]))
+    counts.add_decision(5.0, np.array([True, True]), np.array([True, False]), np.array([True, False]),
+                        np.array([True, False]))
+    counts.add_decision(15.0, np.array([False, True]), np.array([False, False]), np.array([True, True]),
+                        np.array([False, True]))
     counts.add_realised(5.0, np.array([1.0, np.nan]), np.array([0.0, 0.0]))
     counts.add_realised(15.0, np.array([0.5, -0.5]), np.array([0.0, 0.5]))
     window, whole = counts.collection_window(), counts.episode()
     assert window["bound_share"] == 0.5 and whole["bound_share"] == 0.75
+    assert window["speed_cap_share"] == 0.0 and whole["speed_cap_share"] == 0.25
     assert window["accel_vs_idm_rms_mps2"] == pytest.approx(np.sqrt((0.25 + 1.0) / 2))
     assert whole["accel_vs_idm_rms_mps2"] == pytest.approx(np.sqrt((1.0 + 0.25 + 1.0) / 3))
     assert window["policy_lane_change_share"] == 0.5 and whole["policy_lane_change_share"] == pytest.approx(2 / 3)
@@ -117,6 +120,9 @@ def test_under_the_safe_bound_a_cav_runs_above_its_idm_and_under_idm_it_does_not
     # Both run what the gate sent (the top of each range) in most decisions ...
     assert safe["shield"] < 0.1 and idm_bound["shield"] < 0.15
     assert safe["bound_share"] == 1.0 == idm_bound["bound_share"]  # always at the top: reads 1, as it should
+    # Under the safe bound most of that top is the speed cap (free flow), not all (followers held at the bound);
+    # under IDM's bound the top is IDM's own acceleration nearly everywhere (its free-road term stays below the cap).
+    assert 0.5 < safe["speed_cap_share"] < 0.98 and idm_bound["speed_cap_share"] < 0.2
     # ... but only the safe bound's top differs from the CAVs' own IDM acceleration.
     assert safe["accel_vs_idm_rms_mps2"] > 2.0 * idm_bound["accel_vs_idm_rms_mps2"]
     assert safe["accel_vs_idm_rms_mps2"] > 0.2
@@ -150,11 +156,12 @@ def test_the_report_summarises_the_authority_of_the_learned_rows_only():
     episodes = pd.DataFrame({
         "method": ["trust-marl"] * 3 + ["human"] * 2, "penetration": [70.0] * 5, "density": [900.0] * 5,
         "seed": [0, 1, 2, 0, 1], "shield_share": [0.1, 0.2, 0.3, nan, nan], "bound_share": [0.1, 0.1, 0.4, nan, nan],
-        "accel_vs_idm_rms_mps2": [0.5, 0.7, 0.6, nan, nan], "policy_lane_change_share": [0.0, 0.5, 1.0, nan, nan]})
+        "speed_cap_share": [0.0, 0.1, 0.2, nan, nan], "accel_vs_idm_rms_mps2": [0.5, 0.7, 0.6, nan, nan],
+        "policy_lane_change_share": [0.0, 0.5, 1.0, nan, nan]})
     summary = authority_summary(episodes)
     assert list(summary["method"]) == ["trust-marl"] and summary["n_seeds"].iloc[0] == 3
     assert summary["bound_share_mean"].iloc[0] == pytest.approx(0.2)
     assert summary["accel_vs_idm_rms_mps2_ci_half_width"].iloc[0] == pytest.approx(ci_half_width([0.5, 0.7, 0.6]))
     # a results folder of 0.4.x: shield_share but no authority columns
-    old = authority_summary(episodes.drop(columns=["bound_share", "accel_vs_idm_rms_mps2", "policy_lane_change_share"]))
+    old = authority_summary(episodes.drop(columns=list(AUTHORITY_COLUMNS)))
     assert "shield_share_mean" in old.columns and "bound_share_mean" not in old.columns

@@ -41,7 +41,8 @@ class DecisionAuthority:
     """What the learned methods' authority metrics need of one decision, one row per CAV (metrics/authority.py)."""
 
     at_bound: np.ndarray  # bool: the sent proposal lies at its realisable bound (`ActionMapping.send`)
-    idm_accel: np.ndarray  # the CAV's own IDM acceleration on this state (Eqs 1-2) [m/s^2]
+    at_cap: np.ndarray  # bool: ... at the top of its range, and that top is its speed cap (free-flow cruising)
+    idm_accel: np.ndarray  # the CAV's own IDM acceleration on this state (Eqs 1-2), in the action range [m/s^2]
     changed: np.ndarray | None = None  # bool: a lane change was sent; None between game steps (none can run)
     own_change: np.ndarray | None = None  # bool: ... one the policy proposed where MOBIL wanted none
 

@@ -42,7 +42,7 @@ from trustmarl_cli.control.base import Actions, DecisionAuthority, TrafficState
 from trustmarl_cli.control.games_kernel import apply_games_fused, play_games_fused, solve_games_fused
 from trustmarl_cli.control.lane_change_games import approaching_merge, keeps_gaps
 from trustmarl_cli.control.params import EpisodeParams
-from trustmarl_cli.learn.action import at_range_end, onto_range
+from trustmarl_cli.learn.action import RANGE_END_TOLERANCE_MPS2, at_range_end, onto_range
 from trustmarl_cli.learn.observation import build_observations, to_lateral_codes
 from trustmarl_cli.metrics.shield import shielded
 from trustmarl_cli.spec import ScenarioSpec
@@ -161,6 +161,14 @@ def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: Episo
     return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], limit, scenario.policy_decision_interval_s)
 
 
+def accel_to_speed_cap(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> np.ndarray:
+    """max((v_cap − v)/Δ, 0) of the CAVs `cav_index`: the top of their range where the speed cap sets it
+    (`realisable_accel_bounds`) [m/s^2]."""
+    road = state.road
+    cap = speed_caps(road, state.params.desired_speed, params.scenario.geometry)[cav_index]
+    return np.maximum((cap - road.speed[cav_index]) / params.scenario.policy_decision_interval_s, 0.0)
+
+
 @dataclass(frozen=True)
 class ActionMapping:
     """How the gate turns a policy's acceleration into the one sent (`LearnerConfig.accel_mapping`, learn/action.py):
@@ -254,11 +262,14 @@ class LateralGate:
         # sent, compared with what ran (shield_share).
         lo, hi = state_accel_bounds(state, cav_index, self.params)
         accel, at_bound = self.mapping.send(accel, lo, hi)
+        at_cap = (hi >= accel_to_speed_cap(state, cav_index, self.params)) & (hi - accel <= RANGE_END_TOLERANCE_MPS2)
+        # the IDM reference as a command could run: not beyond the action range (IDM near a zero gap asks -1e6)
+        own_idm = np.clip(own_idm_accel(state, cav_index), *self.mapping.accel_range)
         lateral = np.zeros(n, dtype=np.int8)
         slots = state.slot[cav_index]
         if state.human is None:  # lane changes only at the human-model (game) steps; the last plan still caps
             return Actions(accel=np.fmin(accel, self.cap_of(slots)), lateral=lateral[cav_index], proposed_accel=accel,
-                           ramp=True, authority=DecisionAuthority(at_bound, own_idm_accel(state, cav_index)))
+                           ramp=True, authority=DecisionAuthority(at_bound, at_cap, own_idm))
         road = state.road
         want = np.zeros(n, dtype=np.int8)
         want[cav_index] = proposed
@@ -284,7 +295,7 @@ class LateralGate:
         # The policy's own change: it proposed the change that ran, where it is no forced merge and MOBIL
         # (nominal, the human model's wish for the CAV) wanted none.
         own_change = (sent != 0) & (sent == proposed) & ~merging[cav_index] & (state.human.lateral[cav_index] == 0)
-        authority = DecisionAuthority(at_bound, state.human.car_following_accel[cav_index], sent != 0, own_change)
+        authority = DecisionAuthority(at_bound, at_cap, own_idm, sent != 0, own_change)
         return Actions(accel=np.fmin(accel, cap), lateral=sent, n_games=n_games,
                        n_cooperative_games=n_coop, proposed_accel=accel, ramp=True, follower_plan=follower_plan,
                        authority=authority)

@@ -476,7 +476,8 @@ class EpisodeStepper:
                                  np.asarray(actions.proposed_accel, dtype=float),
                                  None if authority is None else authority.idm_accel)
             if authority is not None:
-                self.authority.add_decision(state.time_s, authority.at_bound, authority.changed, authority.own_change)
+                self.authority.add_decision(state.time_s, authority.at_bound, authority.at_cap, authority.changed,
+                                           authority.own_change)
         human = state.human
         if human is None:  # between human-model steps only the CAVs' accelerations are commanded
             self._apply_between(pending, cav_index, actions, ramp)

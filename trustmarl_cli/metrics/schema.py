@@ -77,9 +77,10 @@ EPISODES_SCHEMA = pa.schema(
         # the policy's by more than 0.1 m/s^2 (metrics/shield.py); NaN for the other methods (version 0.4.0)
         ("shield_share", pa.float64()),
         # The learned CAVs' authority over the collection window (metrics/authority.py); NaN for the other methods
-        # (version 0.5.0): sent accelerations at their realisable bound, RMS of realised minus own-IDM
-        # acceleration [m/s^2], executed lane changes that were the policy's own
+        # (version 0.5.0): sent accelerations at their realisable bound, of those at a top set by the speed cap,
+        # RMS of realised minus own-IDM acceleration [m/s^2], executed lane changes that were the policy's own
         ("bound_share", pa.float64()),
+        ("speed_cap_share", pa.float64()),
         ("accel_vs_idm_rms_mps2", pa.float64()),
         ("policy_lane_change_share", pa.float64()),
     ]
@@ -184,7 +185,8 @@ TABLE_SCHEMAS: dict[str, pa.Schema] = {
 
 ADDED_COLUMNS: dict[str, dict[str, object]] = {"episodes": {
     "shield_share": float("nan"),  # 0.4.0
-    "bound_share": float("nan"), "accel_vs_idm_rms_mps2": float("nan"), "policy_lane_change_share": float("nan"),  # 0.5.0
+    "bound_share": float("nan"), "speed_cap_share": float("nan"), "accel_vs_idm_rms_mps2": float("nan"),  # 0.5.0
+    "policy_lane_change_share": float("nan"),  # 0.5.0
 }}
 """Columns added to a table after results were first written, with the value a file written before them
 reads as. Such a file still conforms (run/store.py `check_table_files`) and loads (report/load.py) where its

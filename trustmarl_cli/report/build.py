@@ -374,6 +374,7 @@ def _paired_section(episodes: pd.DataFrame, baseline: str, level: float, out_dir
 
 AUTHORITY_METRICS = (  # (column, label, digits): the learned methods' authority (metrics/authority.py, shield.py)
     ("bound_share", "bound_share", 2),
+    ("speed_cap_share", "of which at the speed cap", 2),
     ("shield_share", "shield_share", 2),
     ("accel_vs_idm_rms_mps2", "accel − own IDM, RMS (m/s²)", 2),
     ("policy_lane_change_share", "policy's own lane changes", 2),
@@ -407,7 +408,8 @@ def _authority_section(episodes: pd.DataFrame, level: float, out_dir: Path) -> l
     return [
         Heading("How much of the learned driving is the policy's"),
         Para("Per learned cell, over the collection window's CAV decisions (docs/metrics.md): `bound_share`, the sent "
-             "acceleration at an end of its realisable range; `shield_share`, what ran differs from what was sent; "
+             "acceleration at an end of its realisable range, and the part of it at a top the speed cap sets (free-flow "
+             "cruising); `shield_share`, what ran differs from what was sent; "
              "the RMS of the realised acceleration minus the CAV's own IDM acceleration; and the share of executed "
              f"lane changes the policy proposed where MOBIL wanted none. Mean ± {level * 100:g} % CI over seeds. "
              f"CSV: [{AUTHORITY_CSV}]({AUTHORITY_CSV})."),
