@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from trustmarl_cli import __version__
-from trustmarl_cli.episode.loop import plan_job_demand, run_episode
+from trustmarl_cli.episode.loop import learned_cav_bound, plan_job_demand, run_episode
 from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs
 from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_binary
 from trustmarl_cli.spec import JobSpec, ScenarioSpec
@@ -37,7 +37,7 @@ def bare_sumo_seconds(job: JobSpec) -> float:
     end = scenario.end_of_collection_s + scenario.max_drain_s
     with tempfile.TemporaryDirectory(prefix="bench-") as tmp:
         workdir = Path(tmp)
-        write_inputs(job, plan_job_demand(job, end), lanes, workdir)
+        write_inputs(job, plan_job_demand(job, end), lanes, workdir, learned_cav_bound(job))  # the job's own vTypes
         command = [str(sumo_binary("sumo")), *sumo_arguments(job, net, workdir, end)]
         started = time.perf_counter()
         subprocess.run(command, check=True, capture_output=True)

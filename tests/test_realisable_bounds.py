@@ -1,6 +1,7 @@
 """The learned methods' proposals are bounded to what a CAV can realise over one decision interval
-(docs/decisions/learning.md, 'Realisable proposals'): never above its own IDM acceleration (SUMO's safe speed
-for an IDM vehicle), never past its speed cap, never below standstill.
+(docs/decisions/learning.md, 'Realisable proposals' and 'The safety bound'): never above its car-following bound
+(the collision-avoidance bound by default, its own IDM acceleration under `learned_accel_bound: idm`), never past
+its speed cap, never below standstill.
 
 Pure functions first, then on SUMO: the gate sends no full-throttle proposal beyond the cap, replay stores
 each row's range, and SUMO realises the bounded proposal of a CAV at its cap.
@@ -95,4 +96,4 @@ def test_the_gate_never_sends_a_proposal_beyond_the_bounds(interval):
     assert proposed.size > 100
     assert np.all(proposed <= hi + 1e-12) and np.all(proposed >= lo - 1e-12)
     assert np.all(np.fmin(proposed, sent) == sent)  # a game cap only lowers the bounded proposal
-    assert (proposed < 0.5).mean() > 0.2  # full throttle is rarely what IDM (a = 1 m/s^2) allows
+    assert (proposed < 0.5).mean() > 0.2  # full throttle (a = 1 m/s^2) is rarely what the cap and the bound allow
