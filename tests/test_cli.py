@@ -271,3 +271,13 @@ def test_verify_of_a_missing_folder_is_a_one_line_error(workdir):
     result = CliRunner().invoke(app, ["verify", "nowhere"])
     assert result.exit_code == ResultsError.exit_code
     assert "nowhere" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_version_prints_the_package_version_and_exits_zero():
+    import trustmarl_cli
+
+    result = CliRunner().invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.strip() == f"trustmarl {trustmarl_cli.__version__}"
+    # no subcommand and no --version: the help, as before
+    assert "Usage" in CliRunner().invoke(app, []).output

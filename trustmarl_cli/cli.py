@@ -38,6 +38,22 @@ app = typer.Typer(
 )
 
 
+def _print_version(asked: bool) -> None:
+    if asked:
+        from trustmarl_cli import __version__
+
+        typer.echo(f"trustmarl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: bool = typer.Option(False, "--version", help="print the version and exit", is_eager=True,
+                                 callback=_print_version),
+) -> None:
+    """Reproducible SUMO experiments for Trust-MARL on-ramp merging control."""
+
+
 @contextmanager
 def _user_errors() -> Iterator[None]:
     """Print a project error as its one red line on stderr and exit with its code."""
