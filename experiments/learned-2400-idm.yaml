@@ -5,7 +5,7 @@ name: learned-2400-idm
 methods: [trust-marl, marl-gt]
 penetrations: [70]
 densities: [2400]
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]   # 5: at 3 seeds the 0.5.0 preview's throughput CI allowed no verdict (issue 28)
 policies:
   trust-marl: policies/idm-0.4.4/trust-marl/policy.pt
   marl-gt: policies/idm-0.4.4/marl-gt/policy.pt

@@ -1,12 +1,12 @@
 # Issue 16's near-capacity check: trust-marl against human at 2,400 veh/h and 70 % CAV, paper geometry,
-# 400 s warm-up + 15 min collection, shipped policy, 3 seeds (collisions and teleports per episode);
+# 400 s warm-up + 15 min collection, shipped policy, 5 seeds (collisions and teleports per episode);
 # game-theory and marl-gt beside it, the two methods whose games trust-marl's share (learning.md).
 #   trustmarl run experiments/learned-2400.yaml --jobs 2
 name: learned-2400
 methods: [human, game-theory, trust-marl, marl-gt]
 penetrations: [70]
 densities: [2400]
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]   # 5: at 3 seeds the 0.5.0 preview's throughput CI allowed no verdict (issue 28)
 scenario:
   warmup_s: 400
   duration_s: 900
