@@ -152,22 +152,21 @@ def collision_free_accel(state: TrafficState, cav_index: np.ndarray, bound: Safe
 def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
     """`realisable_accel_bounds` of the CAVs `cav_index` over the episode's policy decision interval, under the
     scenario's `learned_accel_bound`."""
-    lo, hi, _ = _bounds_and_cap_accel(state, cav_index, params)
-    return lo, hi
-
-
-def _bounds_and_cap_accel(state: TrafficState, cav_index: np.ndarray,
-                          params: EpisodeParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`state_accel_bounds`, and max((v_cap − v)/Δ, 0) per CAV: the top of the range where the speed cap sets it."""
     road, scenario = state.road, params.scenario
     if scenario.learned_accel_bound == "safe":
         limit = collision_free_accel(state, cav_index, scenario.safe_bound)
     else:
         limit = own_idm_accel(state, cav_index)
-    speed, interval = road.speed[cav_index], scenario.policy_decision_interval_s
-    cap = speed_caps(road, state.params.desired_speed, scenario.geometry)[cav_index]
-    lo, hi = realisable_accel_bounds(speed, cap, limit, interval)
-    return lo, hi, np.maximum((cap - speed) / interval, 0.0)
+    caps = speed_caps(road, state.params.desired_speed, scenario.geometry)
+    return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], limit, scenario.policy_decision_interval_s)
+
+
+def accel_to_speed_cap(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> np.ndarray:
+    """max((v_cap − v)/Δ, 0) of the CAVs `cav_index`: the top of their range where the speed cap sets it
+    (`realisable_accel_bounds`) [m/s^2]."""
+    road = state.road
+    cap = speed_caps(road, state.params.desired_speed, params.scenario.geometry)[cav_index]
+    return np.maximum((cap - road.speed[cav_index]) / params.scenario.policy_decision_interval_s, 0.0)
 
 
 @dataclass(frozen=True)
@@ -261,9 +260,9 @@ class LateralGate:
         n = state.road.x.size
         # The policy's acceleration in what SUMO lets the CAV realise over the interval: the proposal that is
         # sent, compared with what ran (shield_share).
-        lo, hi, to_cap = _bounds_and_cap_accel(state, cav_index, self.params)
+        lo, hi = state_accel_bounds(state, cav_index, self.params)
         accel, at_bound = self.mapping.send(accel, lo, hi)
-        at_cap = (hi >= to_cap) & (hi - accel <= RANGE_END_TOLERANCE_MPS2)  # cruising at the cap: speed_cap_share
+        at_cap = (hi >= accel_to_speed_cap(state, cav_index, self.params)) & (hi - accel <= RANGE_END_TOLERANCE_MPS2)
         # the IDM reference as a command could run: not beyond the action range (IDM near a zero gap asks -1e6)
         own_idm = np.clip(own_idm_accel(state, cav_index), *self.mapping.accel_range)
         lateral = np.zeros(n, dtype=np.int8)
