@@ -152,9 +152,9 @@ def test_a_forced_collision_ends_both_cavs_with_the_crash_reward(monkeypatch):
     import trustmarl_cli.control.learned as learned
 
     def unbounded(state, cav_index, params):
-        return np.full(cav_index.size, -np.inf), np.full(cav_index.size, np.inf)
+        return learned.AccelRange(*(np.full(cav_index.size, end) for end in (-np.inf, np.inf, np.inf)))
 
-    monkeypatch.setattr(learned, "state_accel_bounds", unbounded)
+    monkeypatch.setattr(learned, "state_accel_range", unbounded)
     env = ArrayEnv(_env_job())
     decision = env.reset()
     vehicle = env.episode.session._sumo.vehicle

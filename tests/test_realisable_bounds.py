@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_replay_executed import RecordingEnv, _tiny_job
 
-from trustmarl_cli.control.learned import realisable_accel_bounds, speed_caps
+from trustmarl_cli.control.learned import realisable_accel_bounds, realisable_accel_range, speed_caps
 from trustmarl_cli.learn.algos import build_learner
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT
@@ -34,6 +34,15 @@ def test_bounds_stop_at_standstill_at_the_idm_acceleration_and_at_the_cap():
     lo_half, hi_half = realisable_accel_bounds(speed, cap, np.full(6, np.inf), interval_s=0.5)
     np.testing.assert_allclose(lo_half, 2 * lo)
     np.testing.assert_allclose(hi_half, [66.6, 46.6, 6.6, 0.0, 0.0, 56.6])  # above the cap: hold, never brake
+
+
+def test_the_range_names_the_cap_acceleration_and_hi_meets_it_only_where_the_cap_binds():
+    speed = np.array([0.0, 30.0, 33.3, 35.0])
+    cap = np.full(4, 33.3)
+    lo, hi, to_cap = realisable_accel_range(speed, cap, np.array([1.0, 5.0, 1.0, 1.0]), interval_s=1.0)
+    np.testing.assert_allclose(to_cap, [33.3, 3.3, 0.0, 0.0])  # above the cap: 0, never a brake
+    assert (hi == to_cap).tolist() == [False, True, True, True]  # IDM's 1.0 binds the first
+    assert all(np.array_equal(a, b) for a, b in zip((lo, hi), realisable_accel_bounds(speed, cap, [1.0, 5.0, 1.0, 1.0], 1.0)))
 
 
 def test_the_cap_is_the_drivers_desired_speed_or_the_edges_limit_whichever_is_lower():

@@ -35,6 +35,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -109,8 +110,16 @@ def speed_caps(road, desired_speed: np.ndarray, geometry) -> np.ndarray:
     return np.minimum(np.asarray(desired_speed, dtype=float), limit)
 
 
-def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_following_accel: np.ndarray,
-                            interval_s: float) -> tuple[np.ndarray, np.ndarray]:
+class AccelRange(NamedTuple):
+    """The accelerations a CAV can realise over one decision interval [m/s^2] (`realisable_accel_range`)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    to_cap: np.ndarray  # max((v_cap − v)/Δ, 0): hi where the speed cap sets it
+
+
+def realisable_accel_range(speed: np.ndarray, speed_cap: np.ndarray, car_following_accel: np.ndarray,
+                           interval_s: float) -> AccelRange:
     """[lo, hi] of the accelerations a CAV can realise over one decision interval Δ [m/s^2]
     (docs/decisions/learning.md, 'Realisable proposals' and 'The safety bound').
 
@@ -119,7 +128,7 @@ def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_follow
       own IDM acceleration (Eqs 1-2; SUMO's IDM safe speed carries the free-road term a(1 − (v/v_d)^δ), so no
       command above it runs); under "safe" the collision-avoidance bound (`traffic.safe_following`), which SUMO's
       Krauss safe speed of the learned CAVs' vType backs at every step.
-    - Not past its speed cap: hi <= max((v_cap − v)/Δ, 0) (a CAV above its cap is not made to brake by it).
+    - Not past its speed cap: hi <= to_cap = max((v_cap − v)/Δ, 0) (a CAV above its cap is not made to brake by it).
 
     hi >= lo always: where the bound brakes harder than a stop within Δ needs, the bound is the stop.
     """
@@ -127,6 +136,13 @@ def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_follow
     lo = np.minimum(-speed / interval_s, 0.0)
     to_cap = np.maximum((np.asarray(speed_cap, dtype=float) - speed) / interval_s, 0.0)
     hi = np.maximum(np.minimum(to_cap, np.asarray(car_following_accel, dtype=float)), lo)
+    return AccelRange(lo, hi, to_cap)
+
+
+def realisable_accel_bounds(speed: np.ndarray, speed_cap: np.ndarray, car_following_accel: np.ndarray,
+                            interval_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of `realisable_accel_range` [m/s^2]."""
+    lo, hi, _ = realisable_accel_range(speed, speed_cap, car_following_accel, interval_s)
     return lo, hi
 
 
@@ -150,8 +166,8 @@ def collision_free_accel(state: TrafficState, cav_index: np.ndarray, bound: Safe
                                 min_gap=bound.min_gap_m)
 
 
-def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
-    """`realisable_accel_bounds` of the CAVs `cav_index` over the episode's policy decision interval, under the
+def state_accel_range(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> AccelRange:
+    """`realisable_accel_range` of the CAVs `cav_index` over the episode's policy decision interval, under the
     scenario's `learned_accel_bound`."""
     road, scenario = state.road, params.scenario
     if scenario.learned_accel_bound == "safe":
@@ -159,15 +175,13 @@ def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: Episo
     else:
         limit = own_idm_accel(state, cav_index)
     caps = speed_caps(road, state.params.desired_speed, scenario.geometry)
-    return realisable_accel_bounds(road.speed[cav_index], caps[cav_index], limit, scenario.policy_decision_interval_s)
+    return realisable_accel_range(road.speed[cav_index], caps[cav_index], limit, scenario.policy_decision_interval_s)
 
 
-def accel_to_speed_cap(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> np.ndarray:
-    """max((v_cap − v)/Δ, 0) of the CAVs `cav_index`: the top of their range where the speed cap sets it
-    (`realisable_accel_bounds`) [m/s^2]."""
-    road = state.road
-    cap = speed_caps(road, state.params.desired_speed, params.scenario.geometry)[cav_index]
-    return np.maximum((cap - road.speed[cav_index]) / params.scenario.policy_decision_interval_s, 0.0)
+def state_accel_bounds(state: TrafficState, cav_index: np.ndarray, params: EpisodeParams) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) of `state_accel_range` [m/s^2]."""
+    lo, hi, _ = state_accel_range(state, cav_index, params)
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -251,7 +265,7 @@ class LateralGate:
         """Lateral codes and accelerations (CAV order) after gating; `accel` is the policy's [m/s^2].
 
         The policy's acceleration is first turned into one the CAV can realise before the next decision
-        (`state_accel_bounds`: not above its car-following bound or its speed cap, not below standstill), as the
+        (`state_accel_range`: not above its car-following bound or its speed cap, not below standstill), as the
         policy's `ActionMapping` says: mapped onto that range, or clipped into it. At a game step the game's planned
         accelerations of its egos and CAV followers (NaN: no plan) become the cap of those CAVs, by fleet slot;
         every policy acceleration is min(policy, cap) from then until the next game step replaces the cap, so a
@@ -265,9 +279,9 @@ class LateralGate:
                                      f"{bad} of {accel.size}: its weights are broken (NaN or inf)")
         # The policy's acceleration in what SUMO lets the CAV realise over the interval: the proposal that is
         # sent, compared with what ran (shield_share).
-        lo, hi = state_accel_bounds(state, cav_index, self.params)
+        lo, hi, to_cap = state_accel_range(state, cav_index, self.params)
         accel, at_bound = self.mapping.send(accel, lo, hi)
-        at_cap = (hi >= accel_to_speed_cap(state, cav_index, self.params)) & (hi - accel <= RANGE_END_TOLERANCE_MPS2)
+        at_cap = (hi >= to_cap) & (hi - accel <= RANGE_END_TOLERANCE_MPS2)
         # the IDM reference as a command could run: not beyond the action range (IDM near a zero gap asks -1e6)
         own_idm = np.clip(own_idm_accel(state, cav_index), *self.mapping.accel_range)
         lateral = np.zeros(n, dtype=np.int8)
@@ -420,6 +434,6 @@ class LearnedController:
         return self.gate.execute(state, cav_index, to_lateral_codes(lateral_idx), accel.astype(float))
 
 
-__all__ = ["LEARNED_METHODS", "ActionMapping", "LearnedController", "LateralGate", "agent_observations",
-           "collision_free_accel", "method_rewards", "own_idm_accel", "realisable_accel_bounds", "speed_caps",
-           "state_accel_bounds"]
+__all__ = ["LEARNED_METHODS", "AccelRange", "ActionMapping", "LearnedController", "LateralGate", "agent_observations",
+           "collision_free_accel", "method_rewards", "own_idm_accel", "realisable_accel_bounds",
+           "realisable_accel_range", "speed_caps", "state_accel_bounds", "state_accel_range"]

@@ -265,6 +265,24 @@ def mean_trust(trust: pd.DataFrame) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True).sort_values(["method", "group", "begin_s"], ignore_index=True)
 
 
+def _panel_grid(n_panels: int, max_cols: int, panel_in: tuple[float, float], margin_in: tuple[float, float]):
+    """A constrained figure of `n_panels` panels, at most `max_cols` to a row, each `panel_in` (w, h) inches plus
+    `margin_in` for the whole figure; the unused cells of the last row are hidden. Returns (figure, the panels'
+    axes in reading order, the grid of rows) — the rows for labels along the left edge and for a colour bar."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    ncols = min(n_panels, max_cols)
+    nrows = math.ceil(n_panels / ncols)
+    fig = Figure(figsize=(panel_in[0] * ncols + margin_in[0], panel_in[1] * nrows + margin_in[1]), layout="constrained")
+    FigureCanvasAgg(fig)
+    grid = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
+    cells = [ax for row in grid for ax in row]
+    for ax in cells[n_panels:]:
+        ax.set_visible(False)
+    return fig, cells[:n_panels], grid
+
+
 def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4, window: int = TRUST_SMOOTHING) -> Path:
     """Write trust over time towards cooperative, normal and aggressive humans and CAVs, one panel per method.
 
@@ -273,21 +291,13 @@ def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4, window:
     moving average over `window` intervals; the dashed line is τ (Eq 19). A method without trust data
     gets a "no data" panel instead of failing.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     means = mean_trust(trust)
     methods = sorted(trust["method"].unique()) if "method" in trust else []
     methods = methods or ["(none)"]
     hours = bool(len(means)) and float(means["end_s"].max()) >= 2 * 3600.0
     scale, unit = (3600.0, "h") if hours else (60.0, "min")
-    ncols = min(len(methods), 4)
-    nrows = math.ceil(len(methods) / ncols)
-    fig = Figure(figsize=(4.2 * ncols + 0.5, 3.4 * nrows + 0.6), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
-    for k, method in enumerate(methods):
-        ax = axes[k // ncols][k % ncols]
+    fig, panels, axes = _panel_grid(len(methods), 4, (4.2, 3.4), (0.5, 0.6))
+    for ax, method in zip(panels, methods, strict=True):
         mine = means[means["method"] == method]
         for group, (label, color) in TRUST_GROUPS.items():
             rows = mine[mine["group"] == group]
@@ -307,8 +317,6 @@ def plot_trust(trust: pd.DataFrame, out_path: Path, *, tau: float = 0.4, window:
         ax.set_xlabel(f"simulation time ({unit}, interval midpoint)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small", frameon=False, loc="lower left")
-    for k in range(len(methods), nrows * ncols):
-        axes[k // ncols][k % ncols].set_visible(False)
     for row in axes:
         row[0].set_ylabel("mean trust T_ij of CAVs towards ...")
     fig.suptitle("Trust over time by the trusted vehicle's true driving style (pooled over cells and seeds)")
@@ -471,19 +479,11 @@ def plot_timespace(timespace: pd.DataFrame, jobs: Mapping[str, tuple[str, int]],
     `jobs` maps each method to (job_id, seed) of the run it shows. Mainline lanes pooled; `marks_m`
     draws dashed lines at positions (the acceleration lane's start and end).
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     methods = sorted(jobs)
     vmax = float(np.nanmax(timespace["mean_speed_mps"])) if len(timespace) else 1.0
-    ncols = min(len(methods), 2)
-    nrows = math.ceil(len(methods) / ncols)
-    fig = Figure(figsize=(6.0 * ncols + 1.0, 3.6 * nrows + 0.4), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
+    fig, panels, axes = _panel_grid(len(methods), 2, (6.0, 3.6), (1.0, 0.4))
     mesh = None
-    for k, method in enumerate(methods):
-        ax = axes[k // ncols][k % ncols]
+    for ax, method in zip(panels, methods, strict=True):
         job_id, seed = jobs[method]
         t_edges, x_edges, speed = timespace_grid(timespace[timespace["job_id"] == job_id])
         if speed.size:
@@ -497,8 +497,6 @@ def plot_timespace(timespace: pd.DataFrame, jobs: Mapping[str, tuple[str, int]],
             ax.axhline(mark, color="black", linestyle="--", linewidth=0.8)
         ax.set_title(f"{method}, seed {seed}")
         ax.set_ylabel("corridor position (m)")
-    for k in range(len(methods), nrows * ncols):
-        axes[k // ncols][k % ncols].set_visible(False)
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, label="mean speed (m/s), mainline lanes")
     out_path = Path(out_path)
@@ -512,20 +510,13 @@ def plot_trust_since_switch(curves: pd.DataFrame, out_path: Path, *, tau: float 
     (variant, method, trust update). Eq 17 (ewma) solid, any other update dashed; each variant and method has its
     own colour. The dashed black line is τ, the dotted one the switch."""
     from matplotlib import colormaps
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
     curves = with_variant(curves)
-    panels = sorted(curves["controller"].unique()) or ["(none)"]
+    controllers = sorted(curves["controller"].unique()) or ["(none)"]
     lines = sorted({(v, m) for v, m in zip(curves[VARIANT], curves["method"], strict=True)})
     palette = colormaps["tab10"]
-    ncols = min(len(panels), 3)
-    nrows = math.ceil(len(panels) / ncols)
-    fig = Figure(figsize=(4.6 * ncols + 0.5, 3.4 * nrows + 0.8), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=True)
-    for k, controller in enumerate(panels):
-        ax = axes[k // ncols][k % ncols]
+    fig, panels, axes = _panel_grid(len(controllers), 3, (4.6, 3.4), (0.5, 0.8))
+    for ax, controller in zip(panels, controllers, strict=True):
         mine = curves[curves["controller"] == controller]
         for (variant, method, update), rows in mine.groupby([VARIANT, "method", "trust_update"], sort=True):
             rows = rows.sort_values("since_switch_begin_s")
@@ -544,8 +535,6 @@ def plot_trust_since_switch(curves: pd.DataFrame, out_path: Path, *, tau: float 
         ax.set_xlabel("time since the driver's switch (s, bin midpoint)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="x-small", frameon=False, loc="lower left")
-    for k in range(len(panels), nrows * ncols):
-        axes[k // ncols][k % ncols].set_visible(False)
     for row in axes:
         row[0].set_ylabel("mean trust T_ij towards deceptive drivers")
     fig.suptitle(f"Trust towards deceptive drivers around their switch (dashed black: τ = {tau:g}; pooled over "

@@ -209,11 +209,72 @@ def render_figure4(root: Path) -> str:
     return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
+WHERE_TRUST_COLUMNS = (("collision_rate_pct", "conflicts (points)", 1), ("mean_travel_time_s", "travel time (s)", 2),
+                       ("mean_merge_zone_rms_jerk_mps3", "merge-zone jerk (m/s³)", 3))
+
+
+def _verdict_cell(row: pd.Series, digits: int) -> str:
+    """'−0.5 ± 0.3', bold when the report's verdict is 'helps' or 'hurts' (the CI excludes zero)."""
+    text = f"{_signed(row['mean_diff'], digits)} ± {_num(row['ci_half_width'], digits)}"
+    return f"**{text}**" if str(row["verdict"]).endswith(("helps", "hurts")) else text
+
+
+def render_where_trust_matters(root: Path) -> str:
+    """Issue 29's robustness study: each variant's paired differences with trust minus without (and the robust
+    update minus Eq 17), from the report's where_trust_matters.csv, with a count of its verdicts."""
+    folder = root / "robustness"
+    diffs = _csv(folder, "where_trust_matters.csv")
+    diffs["variant"] = diffs["variant"].fillna("")
+    metrics = [m for m, _, _ in WHERE_TRUST_COLUMNS]
+    diffs = diffs[diffs["metric"].isin(metrics)]
+    variants = list(dict.fromkeys(diffs["variant"]))  # the report's order
+    rows = []
+    for variant in variants:
+        mine = diffs[diffs["variant"] == variant]
+        for (comparison, penetration, density), group in mine.groupby(["comparison", "penetration", "density"],
+                                                                        sort=False):
+            by_metric = group.set_index("metric")
+            rows.append([f"`{variant}`" if variant else "", comparison, f"{penetration:g} %", f"{density:g}",
+                         str(int(group["n_pairs"].max())),
+                         *(_verdict_cell(by_metric.loc[m], d) if m in by_metric.index else "n/a"
+                           for m, _, d in WHERE_TRUST_COLUMNS)])
+    header = ["variant", "comparison", "CAV", "veh/h", "seed pairs", *(h for _, h, _ in WHERE_TRUST_COLUMNS)]
+    counts = diffs["verdict"].map(lambda v: "helps" if v.endswith("helps") else "hurts" if v.endswith("hurts")
+                                  else v).value_counts()
+    tally = (f"*{len(diffs)} comparisons: {int(counts.get('helps', 0))} helps, {int(counts.get('hurts', 0))} hurts, "
+             f"{int(counts.get('no difference', 0))} no difference (bold: the 90 % CI excludes zero; lower is "
+             "better, so bold and negative is 'helps'; about one null comparison in ten reads bold by chance).*")
+    return "\n\n".join([_table(header, rows), tally, provenance(folder)])
+
+
+TABLE2_TRUST = (0.6, 0.4)  # Table 2's (α̂, τ), the trust-sensitivity sweep's centre
+
+
+def render_trust_sensitivity(root: Path) -> str:
+    """Per scenario and method of the α̂ × τ sweep: each metric at Table 2's (α̂, τ) and its range over the sweep."""
+    folder = root / "trust-sensitivity"
+    cells = _csv(folder, "sensitivity.csv")
+    rows = []
+    for (base, method), group in cells.groupby(["base", "method"], sort=True):
+        centre = group[(group["alpha_hat"] == TABLE2_TRUST[0]) & (group["tau"] == TABLE2_TRUST[1])]
+        row = [f"`{base}`", f"`{method}`", str(len(group))]
+        for metric, _, digits in WHERE_TRUST_COLUMNS:
+            values = group[f"{metric}_mean"]
+            at = _num(float(centre[f"{metric}_mean"].iloc[0]), digits) if len(centre) else "n/a"
+            row.append(f"{at} ({_num(values.min(), digits)} to {_num(values.max(), digits)})")
+        rows.append(row)
+    header = ["scenario", "method", "(α̂, τ) points",
+              *(f"{h.split(' (')[0]} at (0.6, 0.4) (range)" for _, h, _ in WHERE_TRUST_COLUMNS)]
+    return "\n\n".join([_table(header, rows), provenance(folder)])
+
+
 RENDERERS: dict[str, Callable[[Path], str]] = {
     "learned-900": render_learned_900,
     "table3": render_table3,
     "learned-2400": render_learned_2400,
     "figure4": render_figure4,
+    "where-trust-matters": render_where_trust_matters,
+    "trust-sensitivity": render_trust_sensitivity,
 }
 
 

@@ -52,9 +52,21 @@ class DriverTraits:
     switched: SwitchedTraits | None = None  # deceptive drivers' traits after the switch; None without the style
 
 
+TRAIT_COLUMNS = (("desired_speed_mps", DESIRED_SPEED_RANGE), ("time_headway_s", TIME_HEADWAY_RANGE),
+                 ("max_accel_mps2", MAX_ACCEL_RANGE), ("politeness", POLITENESS_RANGE))
+"""The drawn traits in the order of the standard normals' columns: the spec field of each (mean, sd) and its range."""
+
+
 def _trait(params: tuple[float, float], noise: np.ndarray, bounds: tuple[float, float]) -> np.ndarray:
     """A normal (mean, sd) trait from standard normal draws, clipped to its plausible range."""
     return np.clip(params[0] + params[1] * noise, *bounds)
+
+
+def traits_from_noise(spec, noise: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Desired speed [m/s], time headway [s], maximum acceleration [m/s^2] and politeness [-] from the standard
+    normals `noise` [n, 4], by the (mean, sd) pairs of `spec` (a style or a deception: `TRAIT_COLUMNS`' fields)."""
+    return tuple(_trait(getattr(spec, field), noise[:, column], bounds)
+                 for column, (field, bounds) in enumerate(TRAIT_COLUMNS))
 
 
 def switched_traits(noise: np.ndarray, deception: DeceptionSpec, honest_desired_speed: np.ndarray) -> SwitchedTraits:
@@ -62,13 +74,9 @@ def switched_traits(noise: np.ndarray, deception: DeceptionSpec, honest_desired_
     ones: each driver keeps its rank in every trait (no extra draw, so the other drivers' traits do not depend on
     whether the population has deceptive drivers). The desired speed never falls at the switch: SUMO would apply
     a lower maxSpeed as a hard speed cut, up to the emergency deceleration [m/s]."""
-    desired = np.maximum(_trait(deception.desired_speed_mps, noise[:, 0], DESIRED_SPEED_RANGE), honest_desired_speed)
-    return SwitchedTraits(
-        desired_speed=desired,
-        time_headway=_trait(deception.time_headway_s, noise[:, 1], TIME_HEADWAY_RANGE),
-        max_accel=_trait(deception.max_accel_mps2, noise[:, 2], MAX_ACCEL_RANGE),
-        politeness=_trait(deception.politeness, noise[:, 3], POLITENESS_RANGE),
-    )
+    desired, headway, accel, polite = traits_from_noise(deception, noise)
+    return SwitchedTraits(desired_speed=np.maximum(desired, honest_desired_speed), time_headway=headway,
+                          max_accel=accel, politeness=polite)
 
 
 def sample_traits(rng: np.random.Generator, population: DriverPopulationSpec, is_cav: np.ndarray) -> DriverTraits:
@@ -83,22 +91,12 @@ def sample_traits(rng: np.random.Generator, population: DriverPopulationSpec, is
     style_idx = rng.choice(len(names), size=n, p=shares / shares.sum())
     style = np.array([STYLE_CODE[s] for s in names], dtype=np.int8)[style_idx]
     noise = rng.standard_normal((n, 4))
-    desired = np.empty(n)
-    headway = np.empty(n)
-    accel = np.empty(n)
-    polite = np.empty(n)
+    desired, headway, accel, polite = (np.empty(n) for _ in TRAIT_COLUMNS)
     for k, name in enumerate(names):  # loop over the styles, not over drivers
         mine = style_idx == k
-        spec = population.styles[name]
-        for column, (target, params, bounds) in enumerate(
-            (
-                (desired, spec.desired_speed_mps, DESIRED_SPEED_RANGE),
-                (headway, spec.time_headway_s, TIME_HEADWAY_RANGE),
-                (accel, spec.max_accel_mps2, MAX_ACCEL_RANGE),
-                (polite, spec.politeness, POLITENESS_RANGE),
-            )
-        ):
-            target[mine] = _trait(params, noise[mine, column], bounds)
+        for target, values in zip((desired, headway, accel, polite),
+                                  traits_from_noise(population.styles[name], noise[mine]), strict=True):
+            target[mine] = values
     switched = None
     deceptive = population.styles.get("deceptive")
     if deceptive is not None:
