@@ -89,3 +89,46 @@ def test_rewrite_fills_only_the_marked_blocks_and_refuses_an_unknown_one(tmp_pat
     assert readme.stale_blocks(text, tmp_path) == ["learned-900"] and readme.stale_blocks(new, tmp_path) == []
     with pytest.raises(KeyError, match="results:nonsense"):
         readme.rewrite("<!-- results:nonsense -->\n<!-- /results -->", tmp_path)
+
+
+def _source(folder: Path, matrix: str) -> None:
+    (folder / "report.md").write_text("# report\n")
+    (folder / "source.json").write_text(json.dumps({
+        "experiment": folder.name, "matrix": matrix, "code_version": "9.9.9", "date": "2026-12-23",
+        "commands": [f"trustmarl run {matrix}", f"trustmarl report results/{folder.name}"]}))
+
+
+def test_the_robustness_table_shows_each_variants_differences_bold_where_a_verdict_is_reached(tmp_path):
+    folder = tmp_path / "robustness"
+    folder.mkdir()
+    rows = []
+    for variant, comparison, tt, verdict in (("default-mix", "trust-marl − marl-gt", -0.4, "trust helps"),
+                                             ("default-mix", "trust-sensitive-hv − game-theory", 0.1, "no difference"),
+                                             ("deceptive-0.3", "trust-marl − marl-gt", 0.9, "trust hurts")):
+        for metric, value, word in (("collision_rate_pct", 0.2, "no difference"), ("mean_travel_time_s", tt, verdict),
+                                    ("mean_merge_zone_rms_jerk_mps3", 0.001, "no difference")):
+            rows.append({"comparison": comparison, "variant": variant, "penetration": 50.0, "density": 1200.0,
+                         "metric": metric, "n_pairs": 5, "mean_diff": value, "ci_half_width": 0.3, "verdict": word})
+    pd.DataFrame(rows).to_csv(folder / "where_trust_matters.csv", index=False)
+    _source(folder, "experiments/robustness.yaml")
+    lines = readme.render_where_trust_matters(tmp_path).splitlines()
+    assert lines[0] == ("| variant | comparison | pairs | conflicts (points) | travel time (s) | "
+                        "merge-zone jerk (m/s³) |")  # one cell: no CAV and density columns
+    assert lines[2] == "| `default-mix` | trust-marl − marl-gt | 5 | +0.2 ± 0.3 | **−0.40 ± 0.30** | +0.001 ± 0.300 |"
+    assert lines[3].split(" | ")[4] == "+0.10 ± 0.30"  # no verdict: not bold
+    assert "**+0.90 ± 0.30**" in lines[4]
+    assert "9 paired differences at 50 % CAV and 1200 veh/h: 1 help, 1 hurt, 7 no difference" in lines[6]
+
+
+def test_the_sensitivity_table_shows_table_2s_point_and_the_range_over_the_sweep(tmp_path):
+    folder = tmp_path / "trust-sensitivity"
+    folder.mkdir()
+    rows = [{"base": "default-mix", "method": "trust-marl", "penetration": 70.0, "density": 900.0,
+             "alpha_hat": alpha, "tau": tau, "n_seeds": 5,
+             **{f"{m}_mean": base + alpha + tau for m, base in (("collision_rate_pct", 5.0), ("mean_travel_time_s", 300.0),
+                                                               ("mean_merge_zone_rms_jerk_mps3", 0.2))}}
+            for alpha in (0.3, 0.6, 0.9) for tau in (0.3, 0.4, 0.5)]
+    pd.DataFrame(rows).to_csv(folder / "sensitivity.csv", index=False)
+    _source(folder, "experiments/trust-sensitivity.yaml")
+    lines = readme.render_trust_sensitivity(tmp_path).splitlines()
+    assert lines[2].startswith("| `default-mix` | `trust-marl` | 9 | 6.0 (5.6 to 6.4) | 301.00 (300.60 to 301.40) |")

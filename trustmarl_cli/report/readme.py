@@ -221,29 +221,33 @@ def _verdict_cell(row: pd.Series, digits: int) -> str:
 
 def render_where_trust_matters(root: Path) -> str:
     """Issue 29's robustness study: each variant's paired differences with trust minus without (and the robust
-    update minus Eq 17), from the report's where_trust_matters.csv, with a count of its verdicts."""
+    update minus Eq 17), from the report's where_trust_matters.csv, with a count of its verdicts. The CAV and
+    density columns are left out when every row shares one cell (said under the table)."""
     folder = root / "robustness"
     diffs = _csv(folder, "where_trust_matters.csv")
     diffs["variant"] = diffs["variant"].fillna("")
-    metrics = [m for m, _, _ in WHERE_TRUST_COLUMNS]
-    diffs = diffs[diffs["metric"].isin(metrics)]
-    variants = list(dict.fromkeys(diffs["variant"]))  # the report's order
+    diffs = diffs[diffs["metric"].isin([m for m, _, _ in WHERE_TRUST_COLUMNS])]
+    cells = diffs[["penetration", "density"]].drop_duplicates()
+    one_cell = len(cells) == 1
     rows = []
-    for variant in variants:
+    for variant in dict.fromkeys(diffs["variant"]):  # the report's order
         mine = diffs[diffs["variant"] == variant]
         for (comparison, penetration, density), group in mine.groupby(["comparison", "penetration", "density"],
                                                                         sort=False):
             by_metric = group.set_index("metric")
-            rows.append([f"`{variant}`" if variant else "", comparison, f"{penetration:g} %", f"{density:g}",
-                         str(int(group["n_pairs"].max())),
+            where = [] if one_cell else [f"{penetration:g} %", f"{density:g}"]
+            rows.append([f"`{variant}`" if variant else "", comparison, *where, str(int(group["n_pairs"].max())),
                          *(_verdict_cell(by_metric.loc[m], d) if m in by_metric.index else "n/a"
                            for m, _, d in WHERE_TRUST_COLUMNS)])
-    header = ["variant", "comparison", "CAV", "veh/h", "seed pairs", *(h for _, h, _ in WHERE_TRUST_COLUMNS)]
-    counts = diffs["verdict"].map(lambda v: "helps" if v.endswith("helps") else "hurts" if v.endswith("hurts")
-                                  else v).value_counts()
-    tally = (f"*{len(diffs)} comparisons: {int(counts.get('helps', 0))} helps, {int(counts.get('hurts', 0))} hurts, "
-             f"{int(counts.get('no difference', 0))} no difference (bold: the 90 % CI excludes zero; lower is "
-             "better, so bold and negative is 'helps'; about one null comparison in ten reads bold by chance).*")
+    header = ["variant", "comparison", *([] if one_cell else ["CAV", "veh/h"]), "pairs",
+              *(h for _, h, _ in WHERE_TRUST_COLUMNS)]
+    words = diffs["verdict"].map(lambda v: "helps" if v.endswith("helps") else "hurts" if v.endswith("hurts") else v)
+    counts = words.value_counts()
+    cell = (f" at {cells['penetration'].iloc[0]:g} % CAV and {cells['density'].iloc[0]:g} veh/h" if one_cell else "")
+    tally = (f"*{len(diffs)} paired differences{cell}: {int(counts.get('helps', 0))} help, "
+             f"{int(counts.get('hurts', 0))} hurt, {int(counts.get('no difference', 0))} no difference. Bold: the "
+             "90 % CI excludes zero; every metric is better lower, so bold and negative helps. About one null "
+             "comparison in ten reads bold by chance.*")
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
 
