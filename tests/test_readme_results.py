@@ -98,26 +98,32 @@ def _source(folder: Path, matrix: str) -> None:
         "commands": [f"trustmarl run {matrix}", f"trustmarl report results/{folder.name}"]}))
 
 
-def test_the_robustness_table_shows_each_variants_differences_bold_where_a_verdict_is_reached(tmp_path):
+def test_the_robustness_table_names_per_variant_only_the_differences_whose_ci_excludes_zero(tmp_path):
     folder = tmp_path / "robustness"
     folder.mkdir()
     rows = []
-    for variant, comparison, tt, verdict in (("default-mix", "trust-marl − marl-gt", -0.4, "trust helps"),
-                                             ("default-mix", "trust-sensitive-hv − game-theory", 0.1, "no difference"),
-                                             ("deceptive-0.3", "trust-marl − marl-gt", 0.9, "trust hurts")):
-        for metric, value, word in (("collision_rate_pct", 0.2, "no difference"), ("mean_travel_time_s", tt, verdict),
-                                    ("mean_merge_zone_rms_jerk_mps3", 0.001, "no difference")):
+    for variant, comparison, tt in (("default-mix", "trust-marl − marl-gt", -0.4),
+                                    ("default-mix", "trust-sensitive-hv − game-theory", 0.1),
+                                    ("deceptive-0.3", "trust-marl − marl-gt", 0.9)):
+        for metric, value in (("collision_rate_pct", 0.2), ("mean_travel_time_s", tt),
+                              ("mean_merge_zone_rms_jerk_mps3", 0.001)):
             rows.append({"comparison": comparison, "variant": variant, "penetration": 50.0, "density": 1200.0,
-                         "metric": metric, "n_pairs": 5, "mean_diff": value, "ci_half_width": 0.3, "verdict": word})
+                         "metric": metric, "n_pairs": 5, "mean_diff": value, "ci_half_width": 0.3})
     pd.DataFrame(rows).to_csv(folder / "where_trust_matters.csv", index=False)
+    pd.DataFrame([{"variant": "deceptive-0.3", "method": "trust-marl-deception", "metric": "collision_rate_pct",
+                   "n_pairs": 5, "mean_diff": -2.0, "ci_half_width": 1.5}]).to_csv(
+        folder / "paired_vs_trust_marl.csv", index=False)
+    pd.DataFrame([{"variant": v, "method": "trust-marl", "pooled_share": s} for v, s in
+                  (("default-mix", 0.126), ("deceptive-0.3", 0.093))]).to_csv(folder / "trust_changed_games.csv",
+                                                                               index=False)
     _source(folder, "experiments/robustness.yaml")
     lines = readme.render_where_trust_matters(tmp_path).splitlines()
-    assert lines[0] == ("| variant | comparison | pairs | conflicts (points) | travel time (s) | "
-                        "merge-zone jerk (m/s³) |")  # one cell: no CAV and density columns
-    assert lines[2] == "| `default-mix` | trust-marl − marl-gt | 5 | +0.2 ± 0.3 | **−0.40 ± 0.30** | +0.001 ± 0.300 |"
-    assert lines[3].split(" | ")[4] == "+0.10 ± 0.30"  # no verdict: not bold
-    assert "**+0.90 ± 0.30**" in lines[4]
-    assert "9 paired differences at 50 % CAV and 1200 veh/h: 1 help, 1 hurt, 7 no difference" in lines[6]
+    assert lines[0].startswith("| variant | `trust-marl` − `marl-gt` | `trust-sensitive-hv` − `game-theory` |")
+    assert lines[2] == ("| `default-mix` | travel time **−0.40 ± 0.30 s** (helps) | no difference | n/a | n/a |")
+    assert lines[3] == ("| `deceptive-0.3` | travel time **+0.90 ± 0.30 s** (hurts) | n/a | n/a | "
+                        "conflicts **−2.0 ± 1.5 points** (helps) |")
+    assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in lines[5]
+    assert "in `trust-marl` 9.3-12.6 % of the games" in lines[5]
 
 
 def test_the_sensitivity_table_shows_table_2s_point_and_the_range_over_the_sweep(tmp_path):

@@ -289,7 +289,8 @@ def test_variant_jobs_write_a_variant_folder_in_every_table_beside_old_results(t
         store.write_job_spec(tmp_path, job)
     for job in jobs[:-1]:
         for table in fakes.fake_tables(job):
-            assert store.table_path(tmp_path, table, job).relative_to(tmp_path).parts[1] == f"variant={job.variant}"
+            folder = store.table_path(tmp_path, table, job).relative_to(tmp_path).parts[1]
+            assert folder == "variant=" + job.variant.replace("=", "%3D")  # duckdb drops a raw "=" value
     check = verify_folder(tmp_path)
     assert check.problems == () and check.finished == len(jobs)
     for table in ("episodes", "vehicles", "flows", "trust"):
@@ -299,6 +300,34 @@ def test_variant_jobs_write_a_variant_folder_in_every_table_beside_old_results(t
         assert {variants[job.job_id] for job in jobs[:-1]} == {"ramp_share=0.2", "ramp_share=0.3"}
         assert {job.job_id for job in jobs} == set(variants.index)
     assert set(TABLE_SCHEMAS) >= {"episodes", "vehicles", "flows", "trust"}
+
+
+def test_duckdb_and_pandas_read_a_sweeps_labels_back_from_the_folders(tmp_path):
+    import duckdb
+
+    jobs = _variant_jobs()
+    for job in jobs:
+        store.write_job_tables(tmp_path, job, fakes.fake_tables(job))
+    pattern = (tmp_path / "episodes" / "**" / "*.parquet").as_posix()
+    read = duckdb.sql(f"select job_id, variant from read_parquet('{pattern}', hive_partitioning=1)").fetchall()
+    assert dict(read) == {job.job_id: job.variant for job in jobs}  # "ramp_share=0.2", decoded
+    assert set(pd.read_parquet(tmp_path / "episodes")["variant"]) == {job.variant for job in jobs}
+
+
+def test_a_run_renames_variant_folders_written_with_a_raw_equals_sign_and_skips_their_jobs(tmp_path):
+    jobs = _variant_jobs()
+    run_jobs(jobs, tmp_path, EpisodeJobs(fakes.ok_episode), RunOptions())
+    for table in TABLE_SCHEMAS:  # as 0.5.0 wrote them before the encoding
+        for folder in (tmp_path / table).glob("variant=*"):
+            folder.rename(folder.with_name(folder.name.replace("%3D", "=")))
+    assert store.migrate_variant_folders(tmp_path) != []
+    assert store.migrate_variant_folders(tmp_path) == []  # idempotent
+    for table in TABLE_SCHEMAS:
+        for folder in (tmp_path / table).glob("variant=*"):
+            folder.rename(folder.with_name(folder.name.replace("%3D", "=")))
+    again = run_jobs(jobs, tmp_path, EpisodeJobs(fakes.must_not_run), RunOptions())
+    assert (again.done, again.skipped) == (0, len(jobs))
+    assert verify_folder(tmp_path).problems == ()
 
 
 def test_verify_names_a_file_outside_the_variant_layout(tmp_path):

@@ -209,45 +209,80 @@ def render_figure4(root: Path) -> str:
     return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
-WHERE_TRUST_COLUMNS = (("collision_rate_pct", "conflicts (points)", 1), ("mean_travel_time_s", "travel time (s)", 2),
-                       ("mean_merge_zone_rms_jerk_mps3", "merge-zone jerk (m/s³)", 3))
+WHERE_TRUST_COLUMNS = (("collision_rate_pct", "conflicts", 1, "points"), ("mean_travel_time_s", "travel time", 2, "s"),
+                       ("mean_merge_zone_rms_jerk_mps3", "merge-zone jerk", 3, "m/s³"))
+"""The robustness table's metrics: column, name, digits, unit (every one better lower)."""
+ROBUSTNESS_COMPARISONS = (  # (README header, where_trust_matters.csv's comparison, or None: paired_vs_trust_marl.csv)
+    ("`trust-marl` − `marl-gt`", "trust-marl − marl-gt"),
+    ("`trust-sensitive-hv` − `game-theory`", "trust-sensitive-hv − game-theory"),
+    ("asymmetric − Eq 17 (`trust-marl`)", "trust-marl-robust − trust-marl: asymmetric − ewma"),
+    ("trained against deception − `trust-marl`", None),
+)
+DECEPTION_ALIAS = "trust-marl-deception"
 
 
-def _verdict_cell(row: pd.Series, digits: int) -> str:
-    """'−0.5 ± 0.3', bold when the report's verdict is 'helps' or 'hurts' (the CI excludes zero)."""
-    text = f"{_signed(row['mean_diff'], digits)} ± {_num(row['ci_half_width'], digits)}"
-    return f"**{text}**" if str(row["verdict"]).endswith(("helps", "hurts")) else text
+def _reached(rows: pd.DataFrame) -> str:
+    """The metrics of one comparison whose verdict is reached, as 'travel time −0.24 ± 0.18 s (helps)'; 'no
+    difference' when none is; 'n/a' without rows."""
+    if rows.empty:
+        return "n/a"
+    by_metric = rows.set_index("metric")
+    parts = []
+    for metric, name, digits, unit in WHERE_TRUST_COLUMNS:
+        if metric not in by_metric.index:
+            continue
+        r = by_metric.loc[metric]
+        lo, hi = r["mean_diff"] - r["ci_half_width"], r["mean_diff"] + r["ci_half_width"]
+        if hi < 0.0 or lo > 0.0:
+            parts.append(f"{name} **{_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}** "
+                         f"({'helps' if hi < 0.0 else 'hurts'})")
+    return "; ".join(parts) or "no difference"
+
+
+def _matrix_order(folder: Path, variants: pd.Series) -> list[str]:
+    """`variants` in the order the published matrix lists them (source.json's matrix text), others after it."""
+    import yaml
+
+    listed = yaml.safe_load(read_source(folder).get("matrix_text", "")) or {}
+    order = [v.get("name") for v in listed.get("variants") or [] if isinstance(v, dict)]
+    found = list(dict.fromkeys(variants))
+    return [v for v in order if v in found] + [v for v in found if v not in order]
 
 
 def render_where_trust_matters(root: Path) -> str:
-    """Issue 29's robustness study: each variant's paired differences with trust minus without (and the robust
-    update minus Eq 17), from the report's where_trust_matters.csv, with a count of its verdicts. The CAV and
-    density columns are left out when every row shares one cell (said under the table)."""
+    """Issue 29's robustness study, one row per variant: for each comparison the metrics whose 90 % CI excludes
+    zero, or 'no difference' (where_trust_matters.csv; the deception-trained policy from paired_vs_trust_marl.csv),
+    and a tally of every paired difference."""
     folder = root / "robustness"
+    metrics = [m for m, *_ in WHERE_TRUST_COLUMNS]
     diffs = _csv(folder, "where_trust_matters.csv")
-    diffs["variant"] = diffs["variant"].fillna("")
-    diffs = diffs[diffs["metric"].isin([m for m, _, _ in WHERE_TRUST_COLUMNS])]
-    cells = diffs[["penetration", "density"]].drop_duplicates()
-    one_cell = len(cells) == 1
-    rows = []
-    for variant in dict.fromkeys(diffs["variant"]):  # the report's order
-        mine = diffs[diffs["variant"] == variant]
-        for (comparison, penetration, density), group in mine.groupby(["comparison", "penetration", "density"],
-                                                                        sort=False):
-            by_metric = group.set_index("metric")
-            where = [] if one_cell else [f"{penetration:g} %", f"{density:g}"]
-            rows.append([f"`{variant}`" if variant else "", comparison, *where, str(int(group["n_pairs"].max())),
-                         *(_verdict_cell(by_metric.loc[m], d) if m in by_metric.index else "n/a"
-                           for m, _, d in WHERE_TRUST_COLUMNS)])
-    header = ["variant", "comparison", *([] if one_cell else ["CAV", "veh/h"]), "pairs",
-              *(h for _, h, _ in WHERE_TRUST_COLUMNS)]
-    words = diffs["verdict"].map(lambda v: "helps" if v.endswith("helps") else "hurts" if v.endswith("hurts") else v)
-    counts = words.value_counts()
-    cell = (f" at {cells['penetration'].iloc[0]:g} % CAV and {cells['density'].iloc[0]:g} veh/h" if one_cell else "")
-    tally = (f"*{len(diffs)} paired differences{cell}: {int(counts.get('helps', 0))} help, "
-             f"{int(counts.get('hurts', 0))} hurt, {int(counts.get('no difference', 0))} no difference. Bold: the "
-             "90 % CI excludes zero; every metric is better lower, so bold and negative helps. About one null "
-             "comparison in ten reads bold by chance.*")
+    diffs = diffs[diffs["metric"].isin(metrics)].assign(variant=lambda f: f["variant"].fillna(""))
+    vs_plain = _csv(folder, "paired_vs_trust_marl.csv")
+    vs_plain = vs_plain[(vs_plain["method"] == DECEPTION_ALIAS) & vs_plain["metric"].isin(metrics)]
+    vs_plain = vs_plain.assign(variant=lambda f: f["variant"].fillna(""))
+    rows, shown = [], []
+    for variant in _matrix_order(folder, diffs["variant"]):
+        cells = []
+        for _, comparison in ROBUSTNESS_COMPARISONS:
+            mine = (vs_plain[vs_plain["variant"] == variant] if comparison is None
+                    else diffs[(diffs["variant"] == variant) & (diffs["comparison"] == comparison)])
+            shown.append(mine)
+            cells.append(_reached(mine))
+        rows.append([f"`{variant}`" if variant else "(none)", *cells])
+    everything = pd.concat(shown, ignore_index=True)
+    low = everything["mean_diff"] + everything["ci_half_width"] < 0.0
+    high = everything["mean_diff"] - everything["ci_half_width"] > 0.0
+    pairs = int(everything["n_pairs"].max()) if len(everything) else 0
+    tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(low.sum())} help, "
+             f"{int(high.sum())} hurt, {int((~low & ~high).sum())} no difference; at 90 % about one in ten null "
+             "differences reads 'helps' or 'hurts' by chance.*")
+    changed = _csv(folder, "trust_changed_games.csv")
+    shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
+              changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
+    if shares:
+        tally = tally[:-1] + (" Trust changed the type, outcome or plans of a trust-typed game (against the same game "
+                              f"typed without trust) in {' and '.join(shares)} of the games, by variant.*")
+    header = ["variant", *(h for h, _ in ROBUSTNESS_COMPARISONS)]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
 
@@ -262,13 +297,13 @@ def render_trust_sensitivity(root: Path) -> str:
     for (base, method), group in cells.groupby(["base", "method"], sort=True):
         centre = group[(group["alpha_hat"] == TABLE2_TRUST[0]) & (group["tau"] == TABLE2_TRUST[1])]
         row = [f"`{base}`", f"`{method}`", str(len(group))]
-        for metric, _, digits in WHERE_TRUST_COLUMNS:
+        for metric, _, digits, _ in WHERE_TRUST_COLUMNS:
             values = group[f"{metric}_mean"]
             at = _num(float(centre[f"{metric}_mean"].iloc[0]), digits) if len(centre) else "n/a"
             row.append(f"{at} ({_num(values.min(), digits)} to {_num(values.max(), digits)})")
         rows.append(row)
     header = ["scenario", "method", "(α̂, τ) points",
-              *(f"{h.split(' (')[0]} at (0.6, 0.4) (range)" for _, h, _ in WHERE_TRUST_COLUMNS)]
+              *(f"{name} ({unit}) at (0.6, 0.4) (range)" for _, name, _, unit in WHERE_TRUST_COLUMNS)]
     return "\n\n".join([_table(header, rows), provenance(folder)])
 
 

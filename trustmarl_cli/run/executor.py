@@ -171,6 +171,10 @@ def run_jobs(jobs: Iterable[Job], out_dir: Path, kind: JobKind | None = None,
 
 def _run_locked(unique: list[Job], out_dir: Path, kind: JobKind, options: RunOptions,
                 hooks: RunHooks) -> RunSummary:
+    moved = store.migrate_variant_folders(out_dir)
+    if moved and hooks.on_notice is not None:
+        hooks.on_notice(f"renamed {len(moved)} variant folder(s) to the encoded form (\"=\" as %3D), "
+                        "so that duckdb reads their variant column")
     pending, finished, repairs = _prepare(out_dir, unique, kind)
     if hooks.on_plan is not None:
         hooks.on_plan(RunPlan(total=len(unique), finished=finished, to_run=len(pending), repairs=repairs))

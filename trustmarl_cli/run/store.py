@@ -58,13 +58,35 @@ ROW_COUNTS_KEY = b"trustmarl.row_counts"
 # ---------------------------------------------------------------- paths
 
 
+def variant_folder(label: str) -> str:
+    """`variant=<label>`, each "=" of the label written %3D. pyarrow (pandas) and duckdb decode it back; duckdb's
+    hive reader drops the whole `variant` column when a value holds a raw "=", as every sweep label does
+    (`default-mix,alpha_hat=0.3,tau=0.4`)."""
+    return f"{VARIANT_PARTITION.name}={label.replace('=', '%3D')}"
+
+
+def migrate_variant_folders(out_dir: Path) -> list[Path]:
+    """Rename the variant folders written with a raw "=" (0.5.0 before `variant_folder`) to their encoded name,
+    so that their finished jobs are found; a folder whose encoded twin exists is left for `verify` to report.
+    Returns the renamed folders' new paths."""
+    moved = []
+    for table in TABLE_SCHEMAS:
+        for folder in sorted((Path(out_dir) / table).glob(f"{VARIANT_PARTITION.name}=*")):
+            label = folder.name.split("=", 1)[1]
+            target = folder.with_name(variant_folder(label))
+            if "=" in label and folder.is_dir() and not target.exists():
+                folder.rename(target)
+                moved.append(target)
+    return moved
+
+
 def partition_dir(out_dir: Path, table: str, job: JobSpec) -> Path:
     """Hive partition folder of one job in one table (numbers written with format(x, 'g')).
 
-    A job of a matrix variant sits under `variant=<label>/` first; a job without one has no such
-    folder, so the results of a matrix without variants keep their layout.
+    A job of a matrix variant sits under `variant=<label>/` first (`variant_folder`); a job without one has no
+    such folder, so the results of a matrix without variants keep their layout.
     """
-    variant = () if job.variant is None else (f"{VARIANT_PARTITION.name}={job.variant}",)
+    variant = () if job.variant is None else (variant_folder(job.variant),)
     return (
         Path(out_dir)
         / table
