@@ -36,6 +36,7 @@ RESULTS_ROOT = Path("docs/results")
 SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
 LEARNED = ("trust-marl", "marl-gt", "marl", "noncoop-marl")  # the learned methods, in the tables' order
+LEARNED_WITH_GAME = ("trust-marl", "marl-gt")
 BASELINES = ("human", "rule-based", "game-theory")
 METHOD_ORDER = {m: i for i, m in enumerate((*BASELINES, "trust-sensitive-hv", *LEARNED))}
 
@@ -136,7 +137,9 @@ def render_learned_900(root: Path) -> str:
     safe, idm = root / "learned-900", root / "learned-900-idm"
     rows = learned_control_rows(safe, "safe", methods=("human", "rule-based", *LEARNED))  # game-theory: Table 3
     if idm.is_dir():
-        idm_rows = learned_control_rows(idm, "idm", methods=LEARNED)
+        # the idm rows of the two game methods (trust-marl against marl-gt is the question); marl's and
+        # noncoop-marl's are in the idm folder's report
+        idm_rows = learned_control_rows(idm, "idm", methods=LEARNED_WITH_GAME)
         # each idm row goes right after the safe row of its method and penetration
         placed = []
         for row in rows:
