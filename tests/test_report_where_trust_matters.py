@@ -281,7 +281,7 @@ def test_a_two_update_matrix_runs_verifies_and_reports_where_trust_matters(tmp_p
     out = tmp_path / "out"
     files = sorted((out / "trust_since_switch").rglob("*.parquet"))
     assert len(files) == 8 and sorted(p.name for p in (out / "trust_since_switch").iterdir()) == [
-        "variant=update=asymmetric", "variant=update=ewma"]
+        "variant=update%3Dasymmetric", "variant=update%3Dewma"]  # "=" encoded: duckdb reads it (sweeps.md)
     assert verify_folder(out).problems == ()
     report = CliRunner().invoke(app, ["report", "out"])
     assert report.exit_code == 0, report.output
