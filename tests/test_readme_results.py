@@ -126,7 +126,7 @@ def test_the_robustness_table_names_per_variant_only_the_differences_whose_ci_ex
     assert "in `trust-marl` 9.3-12.6 % of the games" in lines[5]
 
 
-def test_the_sensitivity_table_shows_table_2s_point_and_the_range_over_the_sweep(tmp_path):
+def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep_and_table_2s_point(tmp_path):
     folder = tmp_path / "trust-sensitivity"
     folder.mkdir()
     rows = [{"base": "default-mix", "method": "trust-marl", "penetration": 70.0, "density": 900.0,
@@ -137,4 +137,5 @@ def test_the_sensitivity_table_shows_table_2s_point_and_the_range_over_the_sweep
     pd.DataFrame(rows).to_csv(folder / "sensitivity.csv", index=False)
     _source(folder, "experiments/trust-sensitivity.yaml")
     lines = readme.render_trust_sensitivity(tmp_path).splitlines()
-    assert lines[2].startswith("| `default-mix` | `trust-marl` | 9 | 6.0 (5.6 to 6.4) | 301.00 (300.60 to 301.40) |")
+    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % on `default-mix` (6.0 at (0.6, 0.4), 9 points); travel time "
+                        "moves at most 0.80 s, merge-zone jerk 0.800 m/s³.")

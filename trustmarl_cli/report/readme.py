@@ -293,21 +293,26 @@ TABLE2_TRUST = (0.6, 0.4)  # Table 2's (α̂, τ), the trust-sensitivity sweep's
 
 
 def render_trust_sensitivity(root: Path) -> str:
-    """Per scenario and method of the α̂ × τ sweep: each metric at Table 2's (α̂, τ) and its range over the sweep."""
+    """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (Table 2's point
+    in brackets), and how far travel time and jerk move at most over any scenario's sweep."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
-    rows = []
-    for (base, method), group in cells.groupby(["base", "method"], sort=True):
-        centre = group[(group["alpha_hat"] == TABLE2_TRUST[0]) & (group["tau"] == TABLE2_TRUST[1])]
-        row = [f"`{base}`", f"`{method}`", str(len(group))]
-        for metric, _, digits, _ in WHERE_TRUST_COLUMNS:
-            values = group[f"{metric}_mean"]
-            at = _num(float(centre[f"{metric}_mean"].iloc[0]), digits) if len(centre) else "n/a"
-            row.append(f"{at} ({_num(values.min(), digits)} to {_num(values.max(), digits)})")
-        rows.append(row)
-    header = ["scenario", "method", "(α̂, τ) points",
-              *(f"{name} ({unit}) at (0.6, 0.4) (range)" for _, name, _, unit in WHERE_TRUST_COLUMNS)]
-    return "\n\n".join([_table(header, rows), provenance(folder)])
+    lines = []
+    for method, mine in cells.groupby("method", sort=True):
+        ranges, spread = [], {}
+        for base, group in mine.groupby("base", sort=True):
+            centre = group[(group["alpha_hat"] == TABLE2_TRUST[0]) & (group["tau"] == TABLE2_TRUST[1])]
+            values = group["collision_rate_pct_mean"]
+            at = _num(float(centre["collision_rate_pct_mean"].iloc[0]), 1) if len(centre) else "n/a"
+            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` ({at} at (0.6, 0.4), "
+                          f"{len(group)} points)")
+            for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
+                span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
+                spread[metric] = max(spread.get(metric, 0.0), span)
+        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time moves at most "
+                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk "
+                     f"{_num(spread['mean_merge_zone_rms_jerk_mps3'], 3)} m/s³.")
+    return "\n".join(lines) + "\n\n" + provenance(folder)
 
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
