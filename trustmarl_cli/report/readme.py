@@ -32,6 +32,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from trustmarl_cli.report.stats import HELPS, HURTS, NO_DIFFERENCE, TOO_FEW_PAIRS, verdict
+
 RESULTS_ROOT = Path("docs/results")
 SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
@@ -235,10 +237,10 @@ def _reached(rows: pd.DataFrame) -> str:
         if metric not in by_metric.index:
             continue
         r = by_metric.loc[metric]
-        lo, hi = r["mean_diff"] - r["ci_half_width"], r["mean_diff"] + r["ci_half_width"]
-        if hi < 0.0 or lo > 0.0:
+        word = verdict(r["mean_diff"], r["ci_half_width"])
+        if word in (HELPS, HURTS):
             parts.append(f"{name} **{_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}** "
-                         f"({'helps' if hi < 0.0 else 'hurts'})")
+                         f"({word})")
     return "; ".join(parts) or "no difference"
 
 
@@ -273,12 +275,13 @@ def render_where_trust_matters(root: Path) -> str:
             cells.append(_reached(mine))
         rows.append([f"`{variant}`" if variant else "(none)", *cells])
     everything = pd.concat(shown, ignore_index=True)
-    low = everything["mean_diff"] + everything["ci_half_width"] < 0.0
-    high = everything["mean_diff"] - everything["ci_half_width"] > 0.0
+    words = pd.Series([verdict(m, h) for m, h in zip(everything["mean_diff"], everything["ci_half_width"],
+                                                     strict=True)], dtype=object).value_counts()
     pairs = int(everything["n_pairs"].max()) if len(everything) else 0
-    tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(low.sum())} help, "
-             f"{int(high.sum())} hurt, {int((~low & ~high).sum())} no difference; at 90 % about one in ten null "
-             "differences reads 'helps' or 'hurts' by chance.*")
+    tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, "
+             f"{int(words.get(HURTS, 0))} hurt, {int(words.get(NO_DIFFERENCE, 0))} no difference"
+             + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
+             + "; at 90 % about one in ten null differences reads 'helps' or 'hurts' by chance.*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
@@ -289,7 +292,12 @@ def render_where_trust_matters(root: Path) -> str:
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
 
-TABLE2_TRUST = (0.6, 0.4)  # Table 2's (α̂, τ), the trust-sensitivity sweep's centre
+def _table2_trust() -> tuple[float, float]:
+    """Table 2's (α̂, τ), the defaults of `TrustSpec` and the trust-sensitivity sweep's centre."""
+    from trustmarl_cli.spec.models import TrustSpec
+
+    default = TrustSpec()
+    return default.alpha_hat, default.tau
 
 
 def render_trust_sensitivity(root: Path) -> str:
@@ -297,15 +305,16 @@ def render_trust_sensitivity(root: Path) -> str:
     in brackets), and how far travel time and jerk move at most over any scenario's sweep."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
+    alpha_hat, tau = _table2_trust()
     lines = []
     for method, mine in cells.groupby("method", sort=True):
         ranges, spread = [], {}
         for base, group in mine.groupby("base", sort=True):
-            centre = group[(group["alpha_hat"] == TABLE2_TRUST[0]) & (group["tau"] == TABLE2_TRUST[1])]
+            centre = group[(group["alpha_hat"] == alpha_hat) & (group["tau"] == tau)]
             values = group["collision_rate_pct_mean"]
             at = _num(float(centre["collision_rate_pct_mean"].iloc[0]), 1) if len(centre) else "n/a"
-            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` ({at} at (0.6, 0.4), "
-                          f"{len(group)} points)")
+            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` "
+                          f"({at} at ({alpha_hat:g}, {tau:g}), {len(group)} points)")
             for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
                 span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
                 spread[metric] = max(spread.get(metric, 0.0), span)
