@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
+from trustmarl_cli.traffic.safe_following import safe_following_accel
 from trustmarl_cli.trust import (
     PairMemory,
     TrustParams,
@@ -248,6 +249,24 @@ def test_delta_close_follower_against_a_nominal_driver():
     assert np.isnan(delta[2:]).all()
     slow = delta_close_follower(np.array([5.0]), np.array([5.0]), np.array([2.0]), np.array([2.0]), EVIDENCE)
     assert np.isnan(slow[0])  # queues give no evidence
+
+
+def test_a_cav_close_follower_is_judged_by_its_own_bound():
+    """A CAV following at the safe bound's steady gap (v ρ + s0, collision-free at b_safe) keeps its own law:
+    δ = 1, where the nominal IDM driver (T = 1.2 s) would brake and the 1.0 s headway norm reads tailgating.
+    Closer than its bound allows braking gently, it is too close under either law."""
+    bound = SafeBoundSpec()
+    speed = np.full(3, 28.0)
+    at_bound = speed * bound.reaction_time_s + bound.min_gap_m  # [m]: holding speed is exactly allowed
+    gap = np.array([at_bound[0] + 1.0, at_bound[1] - 8.0, at_bound[2] + 1.0])
+    own_law = safe_following_accel(gap, speed, speed, reaction_time_s=bound.reaction_time_s,
+                                   max_decel=bound.max_decel_mps2, min_gap=bound.min_gap_m)
+    assert own_law[0] >= 0.0 > -EVIDENCE.nominal_brake_margin_mps2 > own_law[1]
+    own_law[2] = np.nan  # a human follower at the same gap
+    delta = delta_close_follower(gap, gap, speed, speed, EVIDENCE, own_law)
+    np.testing.assert_array_equal(delta, [1.0, 0.0, 0.0])
+    by_idm = delta_close_follower(gap, gap, speed, speed, EVIDENCE)
+    np.testing.assert_array_equal(by_idm, [0.0, 0.0, 0.0])
 
 
 def test_yielding_follower_gains_and_closing_follower_loses_trust():

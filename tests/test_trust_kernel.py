@@ -16,7 +16,7 @@ from trustmarl_cli.episode import stepper, trust_observer
 from trustmarl_cli.episode.loop import run_episode
 from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
 from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep, role_evidence, update_by_role
-from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic.human_driver import human_decisions
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import step_rewards
@@ -29,7 +29,10 @@ EVIDENCE = (
     TrustEvidenceSpec(yield_margin_mps2=0.0, gap_tolerance_m=0.0, nominal_brake_margin_mps2=0.0,
                       reason_brake_mps2=0.0, min_judge_speed_mps=0.0, plan_margin_mps2=0.0),
     TrustEvidenceSpec(planned_followers="by-gap"),  # the 0.4.3 reading: plans are not looked at
+    TrustEvidenceSpec(cav_followers="by-idm"),  # the 0.5.0 reading: CAV followers judged by nominal IDM too
 )
+# the CAVs' car-following bound: IDM (None), the learned methods' safe bound, and a tighter one
+CAV_BOUNDS = (None, SafeBoundSpec(), SafeBoundSpec(reaction_time_s=0.5, max_decel_mps2=6.0, min_gap_m=0.0))
 
 
 def _assert_identical(got, want, fields) -> None:
@@ -87,7 +90,7 @@ def observer_steps(draw):
     intents = Intents(cav, follower, gap, lane, plan)
     scan_range = draw(st.sampled_from([100.0, 30.0]))
     return (time_s, road, human, accel_now, is_cav, slots, previous, intents, scan_range,
-            draw(st.sampled_from(EVIDENCE)))
+            draw(st.sampled_from(EVIDENCE)), draw(st.sampled_from(CAV_BOUNDS)))
 
 
 # speeds of a few 1e-300 m/s overflow a time gap to inf, in the reference as in the kernel

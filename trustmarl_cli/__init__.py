@@ -1,3 +1,3 @@
 """Trust-MARL experiment orchestration on SUMO."""
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"

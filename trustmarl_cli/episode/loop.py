@@ -100,7 +100,7 @@ class OpenEpisode:
             self.stepper = EpisodeStepper(self.session, self.fleet, LaneTable.build(self.lanes), self.recorder,
                                           self.params, self.clock, self._controller_interval_s,
                                           self._rewards_every_step, self._end_crashed_cavs,
-                                          noise_key=self.job.seed)
+                                          noise_key=self.job.seed, cav_bound=learned_cav_bound(self.job))
         except BaseException:
             try:
                 self.session.__exit__(None, None, None)  # libsumo's one simulation is free for the next episode

@@ -48,6 +48,7 @@ from trustmarl_cli.sim.network import LaneGeometry
 from trustmarl_cli.sim.scenario import VEHICLE_LENGTH_M
 from trustmarl_cli.sim.session import SumoSession
 from trustmarl_cli.spec import ScenarioSpec
+from trustmarl_cli.spec.models import SafeBoundSpec
 from trustmarl_cli.traffic.drivers import DECEPTIVE_STYLE
 from trustmarl_cli.traffic.human_driver import RoadState
 from trustmarl_cli.traffic.human_kernel import human_decisions_fused
@@ -243,11 +244,13 @@ class EpisodeStepper:
 
     def __init__(self, session: SumoSession, fleet: Fleet, lanes: LaneTable, recorder: VehicleRecorder,
                  params: EpisodeParams, clock: EpisodeClock, controller_interval_s: float | None = None,
-                 rewards_every_step: bool = False, end_crashed_cavs: bool = False, noise_key: int | None = None):
+                 rewards_every_step: bool = False, end_crashed_cavs: bool = False, noise_key: int | None = None,
+                 cav_bound: SafeBoundSpec | None = None):
         self.session, self.fleet, self.lanes, self.recorder = session, fleet, lanes, recorder
         self.params, self.clock = params, clock
         self.scenario = scenario = params.scenario
-        self.observer = TrustObserver(fleet.size, params.trust, scenario.trust.evidence)
+        # the CAVs' own car-following bound (`loop.learned_cav_bound`), by which trust judges a CAV follower
+        self.observer = TrustObserver(fleet.size, params.trust, scenario.trust.evidence, cav_bound)
         self.totals = TrustTotals(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
                                   interval_s=scenario.detector_period_s)
         self.controller_every = self._controller_every(controller_interval_s)

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from trustmarl_cli.episode.trust_roles import Intents, PreviousStep, RoleEvidence, update_by_role
-from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.episode.trust_roles import Intents, PreviousStep, RoleEvidence, follower_own_law, update_by_role
+from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
 from trustmarl_cli.trust.params import TrustParams
@@ -26,10 +26,12 @@ from trustmarl_cli.trust.update import PairMemory, observe_interactions
 
 def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
                         is_cav: np.ndarray, slots: np.ndarray, previous: PreviousStep, intents: Intents,
-                        scan_range_m: float, evidence: TrustEvidenceSpec) -> RoleEvidence:
+                        scan_range_m: float, evidence: TrustEvidenceSpec, cav_bound: SafeBoundSpec | None = None
+                        ) -> RoleEvidence:
     """`trust_roles.role_evidence` (Eq 18 for the four roles), computed in one pass (same RoleEvidence, bit for bit).
 
-    `accel_now` [m/s^2]; `intents` in local indices; `scan_range_m` is d_s (Table 2) [m].
+    `accel_now` [m/s^2]; `intents` in local indices; `scan_range_m` is d_s (Table 2) [m]; `cav_bound` the CAVs'
+    collision-avoidance bound (None: they drive by IDM).
     """
     n, m = road.x.size, intents.cav.size
     if n == 0:  # nobody here: no pair, no watcher
@@ -52,12 +54,17 @@ def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, a
         np.concatenate([np.where(closer, 0.0, ahead_speed), speed]),
     )  # [m/s^2]: rows 0..n-1 each vehicle's own nominal acceleration, n..2n-1 its follower's
 
+    # each vehicle's follower judged by its own bound (a CAV under the safe bound), else NaN: by nominal IDM
+    has_follower = follower >= 0
+    own_law = follower_own_law(own.follower_gap, speed[follower], speed, has_follower & is_cav[follower], evidence,
+                               cav_bound)  # [m/s^2]
+
     rows = m + 3 * n
     truster, trusted, role = (np.empty(rows, dtype=np.int64) for _ in range(3))
     delta, watching = np.empty(rows), np.empty(m, dtype=bool)
     count = judge_roles(
         float(time_s), float(previous.time_s), lane, x, road.length, speed, np.asarray(accel_now, dtype=float),
-        is_cav, slots, leader, follower, own.leader_gap, own.follower_gap, human.merge_encounter, nominal,
+        is_cav, slots, leader, follower, own.leader_gap, own.follower_gap, human.merge_encounter, nominal, own_law,
         previous.speed, previous.lane, previous.leader, previous.follower, previous.follower_gap,
         intents.cav, intents.follower, intents.gap_m, intents.lane, intents.plan_mps2,
         _thresholds(scan_range_m, evidence), evidence.planned_followers == "by-plan", truster, trusted, role, delta,

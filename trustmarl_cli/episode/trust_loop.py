@@ -28,12 +28,13 @@ def _time_gap(gap, speed):
 
 @_jit
 def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, slots, leader, follower,
-                leader_gap, follower_gap, merge_encounter, nominal, prev_speed, prev_lane, prev_leader,
+                leader_gap, follower_gap, merge_encounter, nominal, own_law, prev_speed, prev_lane, prev_leader,
                 prev_follower, prev_follower_gap, intent_cav, intent_follower, intent_gap, intent_lane, intent_plan,
                 thresholds, by_plan, truster, trusted, role, delta, watching):
     """Fill the judged pairs into `truster`, `trusted`, `role`, `delta` (m + 3n rows each) and `watching` (m);
     return how many pairs were judged. `nominal` is the kernel's IDM of 2n rows (each vehicle, then its
-    follower towards it); `thresholds` the evidence's, in the order `trust_kernel._thresholds` lists them."""
+    follower towards it); `own_law` per vehicle what its follower's own bound allows towards it (NaN: judged by
+    nominal IDM); `thresholds` the evidence's, in the order `trust_kernel._thresholds` lists them."""
     (scan, relevant_gap, yield_margin, gap_tol, courteous_gap, plan_margin, cut_gap_min, cut_ttc_min,
      brake_margin, close_headway, judge_speed, reason_brake, hard_brake) = (
         thresholds[0], thresholds[1], thresholds[2], thresholds[3], thresholds[4], thresholds[5], thresholds[6],
@@ -83,7 +84,10 @@ def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, 
             continue
         change = follower_gap[v] - prev_follower_gap[slots[v]]  # [m]
         follow_gap = _time_gap(follower_gap[v], speed[back])
-        too_close = nominal[n + v] < -brake_margin or follow_gap < close_headway
+        if own_law[v] == own_law[v]:  # a CAV follower judged by its own bound: no headway norm
+            too_close = own_law[v] < -brake_margin
+        else:
+            too_close = nominal[n + v] < -brake_margin or follow_gap < close_headway
         unsettled = change > gap_tol if too_close else change < -gap_tol
         if not (speed[back] >= judge_speed and follow_gap <= relevant_gap and not unsettled):
             continue

@@ -30,7 +30,7 @@ import numpy as np
 
 from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
 from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep
-from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, HumanDecisions, RoadState
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.update import INITIAL_CAPACITY, PairMemory, TrustView
@@ -60,8 +60,11 @@ class TrustObservation:
 class TrustObserver:
     """Trust memory of one episode, updated from observed interactions (Eqs 17-18)."""
 
-    def __init__(self, n_slots: int, params: TrustParams, evidence: TrustEvidenceSpec):
-        self.params, self.evidence = params, evidence
+    def __init__(self, n_slots: int, params: TrustParams, evidence: TrustEvidenceSpec,
+                 cav_bound: SafeBoundSpec | None = None):
+        """`cav_bound`: the collision-avoidance bound the CAVs drive by (a learned method under the `safe`
+        bound), by which a CAV close follower is judged (`trust_roles.follower_own_law`); None: IDM."""
+        self.params, self.evidence, self.cav_bound = params, evidence, cav_bound
         self.memory = PairMemory(INITIAL_CAPACITY, initial_trust=params.initial_trust)
         self._periods = np.array([evidence.target_follower_period_s, 0.0, evidence.close_follower_period_s,
                                   evidence.leader_brake_period_s])
@@ -137,7 +140,7 @@ class TrustObserver:
                            intents.plan_mps2)
         self._local[slots] = -1  # only this step's vehicles are ever mapped
         found = role_evidence_fused(time_s, road, human, accel_now, is_cav, slots, self._previous, watching,
-                                    self.params.scan_range_m, self.evidence)  # = role_evidence, fused for speed
+                                    self.params.scan_range_m, self.evidence, self.cav_bound)  # = role_evidence, fused
         truster, trusted, role, delta = found.truster, found.trusted, found.role, found.delta
         ri, rj = rows[truster], rows[trusted]
         due = time_s - self._last_judged[ri, rj, role] >= self._periods[role]

@@ -19,9 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trustmarl_cli.spec.models import TrustEvidenceSpec
+from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import HumanDecisions, RoadState, leader_speed, with_lane_end_obstacle
+from trustmarl_cli.traffic.safe_following import safe_following_accel
 from trustmarl_cli.trust.evidence import (
     delta_close_follower,
     delta_cut_in,
@@ -86,15 +87,19 @@ class RoleEvidence:
 
 def role_evidence(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
                   is_cav: np.ndarray, slots: np.ndarray, previous: PreviousStep, intents: Intents,
-                  scan_range_m: float, evidence: TrustEvidenceSpec) -> RoleEvidence:
+                  scan_range_m: float, evidence: TrustEvidenceSpec, cav_bound: SafeBoundSpec | None = None
+                  ) -> RoleEvidence:
     """Every role pair of this step and its δ (Eq 18); pairs whose δ is NaN (no evidence) are left out.
 
     `accel_now` is SUMO's acceleration of each vehicle [m/s^2]; `intents` are in local indices; `scan_range_m`
-    is d_s (Table 2) [m]. The per-role reference of `trust_kernel.role_evidence_fused` (tests/test_trust_kernel.py).
+    is d_s (Table 2) [m]; `cav_bound` the collision-avoidance bound the CAVs drive by (a learned method under
+    `learned_accel_bound` "safe"; None: IDM). The per-role reference of `trust_kernel.role_evidence_fused`
+    (tests/test_trust_kernel.py).
     """
     nominal = nominal_accel(road, human)
     pairs = [target_followers(road, accel_now, nominal, intents, evidence),
-             *own_lane_roles(time_s, road, human, is_cav, slots, nominal, previous, scan_range_m, evidence)]
+             *own_lane_roles(time_s, road, human, is_cav, slots, nominal, previous, scan_range_m, evidence,
+                             cav_bound)]
     truster, trusted, role, delta = (np.concatenate(column) for column in zip(*pairs))
     judged = ~np.isnan(delta)
     return RoleEvidence(truster[judged], trusted[judged], role[judged], delta[judged], *pairs[0][:2])
@@ -116,8 +121,10 @@ def target_followers(road: RoadState, accel_now: np.ndarray, nominal: np.ndarray
 
 
 def own_lane_roles(time_s: float, road: RoadState, human: HumanDecisions, is_cav: np.ndarray, slots: np.ndarray,
-                   nominal: np.ndarray, previous: PreviousStep, scan_range_m: float, evidence: TrustEvidenceSpec):
-    """Roles cut_in, leader_brake (j = i's leader) and close_follower (j = i's follower), i a CAV."""
+                   nominal: np.ndarray, previous: PreviousStep, scan_range_m: float, evidence: TrustEvidenceSpec,
+                   cav_bound: SafeBoundSpec | None = None):
+    """Roles cut_in, leader_brake (j = i's leader) and close_follower (j = i's follower), i a CAV; a CAV
+    follower is judged by `cav_bound` when given (`follower_own_law`)."""
     d_s, own = scan_range_m, human.own
     cav = np.flatnonzero(is_cav)
     # --- j = the leader within the scan range
@@ -140,10 +147,25 @@ def own_lane_roles(time_s: float, road: RoadState, human: HumanDecisions, is_cav
     stable = previous.follower[slots[fi]] == slots[fj]
     fi, fj = fi[stable], fj[stable]
     follow_delta = delta_close_follower(own.follower_gap[fi], previous.follower_gap[slots[fi]], road.speed[fj],
-                                        road.speed[fi], evidence)
+                                        road.speed[fi], evidence,
+                                        follower_own_law(own.follower_gap[fi], road.speed[fj], road.speed[fi],
+                                                         is_cav[fj], evidence, cav_bound))
     return ((ci, cj, np.full(ci.size, CUT_IN), cut_delta),
             (fi, fj, np.full(fi.size, CLOSE_FOLLOWER), follow_delta),
             (bi, bj, np.full(bi.size, LEADER_BRAKE), brake_delta))
+
+
+def follower_own_law(gap_m, follower_speed_mps, leader_speed_mps, follower_is_cav, evidence: TrustEvidenceSpec,
+                     cav_bound: SafeBoundSpec | None) -> np.ndarray:
+    """The acceleration a CAV follower's own bound allows behind its leader at this gap [m/s^2], the law
+    `delta_close_follower` judges it by; NaN for human followers, and for every follower when the CAVs drive
+    by IDM (`cav_bound` None) or `evidence.cav_followers` is "by-idm"."""
+    gap = np.asarray(gap_m, dtype=float)
+    if cav_bound is None or evidence.cav_followers != "by-own-law":
+        return np.full(gap.shape, np.nan)
+    allowed = safe_following_accel(gap, follower_speed_mps, leader_speed_mps, reaction_time_s=cav_bound.reaction_time_s,
+                                   max_decel=cav_bound.max_decel_mps2, min_gap=cav_bound.min_gap_m)
+    return np.where(np.asarray(follower_is_cav, dtype=bool), allowed, np.nan)
 
 
 def nominal_accel(road: RoadState, human: HumanDecisions) -> np.ndarray:

@@ -262,6 +262,13 @@ class TrustEvidenceSpec(_Frozen):
     close_follower_period_s: float = Field(
         5.0, ge=0.0, le=600.0, description="at most one close-follower update per pair in this period [s]"
     )
+    cav_followers: Literal["by-own-law", "by-idm"] = Field(
+        "by-own-law",
+        description="close follower that is a CAV under the learned methods' `safe` bound: by-own-law: too close "
+        "only where that bound would brake harder than nominal_brake_margin_mps2 (0.6.0); by-idm: against the "
+        "nominal IDM driver and close_follow_headway_s like any follower (0.5.0, which read the bound's "
+        "1.0 s + s0 following as tailgating). docs/decisions/trust_integration.md, 'CAV followers'",
+    )
     leader_brake_period_s: float = Field(
         5.0, ge=0.0, le=600.0, description="at most one leader-braking update per pair in this period [s]"
     )

@@ -76,7 +76,7 @@ def delta_cut_in(gap_m, cav_speed_mps, cutter_speed_mps, evidence: TrustEvidence
 
 
 def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_speed_mps,
-                         evidence: TrustEvidenceSpec) -> np.ndarray:
+                         evidence: TrustEvidenceSpec, own_law_accel_mps2=np.nan) -> np.ndarray:
     """j has followed CAV i in its lane since the last judging: does it keep the gap a nominal driver would?
 
     A nominal Table 2 driver in j's place (IDM, Eqs 1-2, same speed, same gap to i) would brake harder
@@ -86,6 +86,12 @@ def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_spe
     nominal driver would not brake is δ = 1 once it is settled (not shrinking by more than
     `gap_tolerance_m`). No evidence otherwise, beyond `relevant_time_gap_s` (not following), or below
     `min_judge_speed_mps` (queues).
+
+    A follower known to drive by another car-following law (a learned method's CAV under the `safe`
+    bound) is judged by that law instead: `own_law_accel_mps2` is the acceleration its own bound allows
+    at this gap (`traffic.safe_following.safe_following_accel`; NaN: judged by nominal IDM), and it is too
+    close only where that bound brakes harder than `nominal_brake_margin_mps2` (docs/decisions/
+    trust_integration.md, 'CAV followers'). The headway rule is a human driver's norm and does not apply.
     """
     gap = np.asarray(gap_now_m, dtype=float)
     speed = np.asarray(follower_speed_mps, dtype=float)
@@ -94,7 +100,9 @@ def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_spe
     dropping_back = change > evidence.gap_tolerance_m
     closing_in = change < -evidence.gap_tolerance_m
     nominal = idm.idm_acceleration(speed, np.maximum(gap, idm.MIN_SPACING), np.asarray(leader_speed_mps, dtype=float))
-    too_close = (nominal < -evidence.nominal_brake_margin_mps2) | (headway < evidence.close_follow_headway_s)
+    by_idm = (nominal < -evidence.nominal_brake_margin_mps2) | (headway < evidence.close_follow_headway_s)
+    own_law = np.broadcast_to(np.asarray(own_law_accel_mps2, dtype=float), by_idm.shape)
+    too_close = np.where(np.isnan(own_law), by_idm, own_law < -evidence.nominal_brake_margin_mps2)
     delta = np.full(headway.shape, NO_EVIDENCE)
     delta = np.where(too_close & ~dropping_back, 0.0, delta)
     delta = np.where(~too_close & ~closing_in, 1.0, delta)
