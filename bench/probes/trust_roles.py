@@ -1,16 +1,20 @@
-"""Measurement (not a speed benchmark): trust towards each driving style, split by the δ role that judged it.
+"""Measurement (not a speed benchmark): trust towards each driving style (CAVs and deceptive drivers before and
+after their switch included), split by the δ role that judged it, per method.
 
-Runs every job of the given matrices with `run_episode` and records each δ observation of the
-collection window (role, the trusted vehicle's true style, δ, T_ij right after the update) where the
-`trust` table gets it (`TrustTotals.add_observations`), so the "all roles" rows equal what
-`trustmarl report` reads from that table. Per style and role it prints the number of observations,
-the share with δ = 1 and the mean over seeds of the per-seed mean trust with its 90 % confidence
-interval (t, seeds as samples), the statistic of issue 7's single-style acceptance.
+Runs the jobs of the given matrices (optionally one variant, some methods, some seeds) with `run_episode` and
+records each δ observation of the collection window (role, the trusted vehicle's group, δ, T_ij right after the
+update) where the `trust` table gets it (`TrustTotals.add_observations`), so the "all roles" rows equal what
+`trustmarl report` reads from that table. Per method, group and role it prints the number of observations, the
+share with δ = 1 and the mean over seeds of the per-seed mean trust with its 90 % confidence interval (t, seeds
+as samples), the statistic of issue 7's single-style acceptance. Mean trust under Eq 17 follows the recent mean
+δ, so a group whose δ = 1 share sits near τ is not separated by trust.
 
-Backs: docs/decisions/trust_integration.md, 'Single-style populations, by role' (in section 8, 'Measured'):
-the table of trust towards each style by δ role.
+Backs: docs/decisions/trust_integration.md, 'Single-style populations, by role' (section 8) and 'CAV followers',
+and docs/decisions/where_trust_matters.md (trust towards aggressive drivers at 1,200 veh/h).
 
     .venv/bin/python bench/probes/trust_roles.py experiments/trust-single-{cooperative,normal,aggressive}.yaml
+    .venv/bin/python bench/probes/trust_roles.py experiments/robustness.yaml --variant default-mix \
+        --methods trust-marl game-theory --seeds 0 1
 """
 
 from __future__ import annotations
@@ -28,9 +32,12 @@ from trustmarl_cli.plan.jobs import expand_matrix
 from trustmarl_cli.report.stats import ci_half_width
 from trustmarl_cli.spec import JobSpec
 from trustmarl_cli.spec.load import load_matrix
-from trustmarl_cli.traffic.drivers import STYLES
+from trustmarl_cli.metrics.trust_totals import DECEPTIVE_AFTER, DECEPTIVE_BEFORE
+from trustmarl_cli.traffic.drivers import STYLE_NAMES
 
 ALL_ROLES = "all roles"
+GROUP_NAMES = {**dict(enumerate(STYLE_NAMES)), DECEPTIVE_BEFORE: "deceptive, before its switch",
+               DECEPTIVE_AFTER: "deceptive, after it"}  # trust_totals' reporting groups
 
 
 def observations_of(job: JobSpec) -> np.ndarray:
@@ -40,10 +47,12 @@ def observations_of(job: JobSpec) -> np.ndarray:
     scenario, rows = job.scenario, []
     original = trust_totals.TrustTotals.add_observations
 
-    def recording(self, time_s, group, role, delta, trust):
+    def recording(self, time_s, group, role, delta, trust, switched=None):
         if scenario.warmup_s <= time_s < scenario.end_of_collection_s and delta.size:
-            rows.append(np.stack([role, group, delta, trust], axis=1).astype(float))
-        return original(self, time_s, group, role, delta, trust)
+            after = group if switched is None else np.where((group == DECEPTIVE_BEFORE) & switched, DECEPTIVE_AFTER,
+                                                            group)  # the table's own grouping
+            rows.append(np.stack([role, after, delta, trust], axis=1).astype(float))
+        return original(self, time_s, group, role, delta, trust, switched)
 
     trust_totals.TrustTotals.add_observations = recording
     try:
@@ -57,7 +66,7 @@ def summary_rows(per_job: list[tuple[JobSpec, np.ndarray]]):
     """Per (style, role): observations, pooled δ = 1 share, mean over seeds of the per-seed mean trust,
     its CI half-width and the number of seeds that had such an observation."""
     roles = [*trust_totals.ROLE_NAMES, ALL_ROLES]
-    for s, style in enumerate(STYLES):
+    for s, style in GROUP_NAMES.items():
         for r, role in enumerate(roles):
             n_total, deltas, seed_means = 0, [], []
             for _, obs in per_job:
@@ -75,19 +84,26 @@ def summary_rows(per_job: list[tuple[JobSpec, np.ndarray]]):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("matrices", nargs="+", type=Path)
+    parser.add_argument("--variant", default=None, help="only this variant label of the matrices")
+    parser.add_argument("--methods", nargs="+", default=None, help="only these methods (or aliases)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="only these seeds")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     args = parser.parse_args()
     jobs = [job for path in args.matrices
-            for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())]
+            for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())
+            if (args.variant is None or job.variant == args.variant)
+            and (args.methods is None or job.method in args.methods) and (args.seeds is None or job.seed in args.seeds)]
     with ProcessPoolExecutor(args.jobs) as pool:
         per_job = list(zip(jobs, pool.map(observations_of, jobs)))
-    methods = sorted({job.method for job in jobs})
-    print(f"{len(jobs)} episodes, methods {methods}; trust = mean over seeds of each seed's mean T_ij "
-          "right after an observation of that style")
-    print(f"{'style':<12} {'role':<16} {'n obs':>7} {'δ=1 share':>9} {'trust':>6}  90 % CI (seeds)")
-    for style, role, n, share, mean, half, n_seeds in summary_rows(per_job):
-        interval = f"[{mean - half:.3f}, {mean + half:.3f}]" if np.isfinite(half) else "-"
-        print(f"{style:<12} {role:<16} {n:7d} {share:9.3f} {mean:6.3f}  {interval} ({n_seeds})")
+    print(f"{len(jobs)} episodes; trust = mean over seeds of each seed's mean T_ij right after an observation "
+          "of that group")
+    for method in sorted({job.method for job in jobs}):
+        print(f"== {method}")
+        print(f"{'group':<30} {'role':<16} {'n obs':>7} {'δ=1 share':>9} {'trust':>6}  90 % CI (seeds)")
+        mine = [(job, obs) for job, obs in per_job if job.method == method]
+        for style, role, n, share, mean, half, n_seeds in summary_rows(mine):
+            interval = f"[{mean - half:.3f}, {mean + half:.3f}]" if np.isfinite(half) else "-"
+            print(f"{style:<30} {role:<16} {n:7d} {share:9.3f} {mean:6.3f}  {interval} ({n_seeds})")
 
 
 if __name__ == "__main__":
