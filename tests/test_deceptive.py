@@ -53,7 +53,9 @@ def _population(deceptive_share: float = 0.3, **deception) -> DriverPopulationSp
 
 # ---------------------------------------------------------------------------------------------------- the spec
 def test_a_default_scenario_dumps_exactly_as_before():
-    """No new key in the default dump, so every existing matrix keeps its job ids (the ids of the code before deceptive drivers)."""
+    """No deception key in the default dump, so every matrix keeps its job ids: those of the code before deceptive
+    drivers, except for 0.6.0's `trust.evidence.cav_followers`. That one changed the default judging (a CAV follower
+    by its own bound), so a default scenario's hash moved with it on purpose."""
     scenario = ScenarioSpec()
     dump = scenario.model_dump(mode="json")
     assert set(dump["drivers"]["styles"]) == {"cooperative", "normal", "aggressive"}
@@ -61,7 +63,8 @@ def test_a_default_scenario_dumps_exactly_as_before():
         assert set(style) == OLD_STYLE_FIELDS
     assert "decept" not in str(dump)
     job = JobSpec(method="human", penetration=50, density=900, seed=0, scenario=scenario, code_version="0")
-    assert (job.job_id, job.scenario_hash) == ("bf6bdc5798b8e462", "0b47e90675821526")
+    assert dump["trust"]["evidence"]["cav_followers"] == "by-own-law"
+    assert (job.job_id, job.scenario_hash) == ("35dcc55b0bc3e55a", "3fcece39c8833bfd")
 
 
 def test_a_deceptive_style_writes_its_switch_into_the_job_id():
