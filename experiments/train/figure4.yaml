@@ -13,8 +13,9 @@ seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 stage: curriculum
 steps: 2000                 # decision steps per stage (5 stages; 1 s decisions): 10,000 simulated seconds
                             # per run, about 6 CPU hours for the 50 runs on this 2-core machine (issue 16)
-# Every finished run's curves, one file, shipped in git (0.5.0: the safe bound; 0.4.4's, under the IDM
-# bound, stay in policies/figure4_training-0.4.4.parquet). policies/figure4_training.parquet is the figure
-# trained at 0.4.3 (seeds 0-6); job ids carry the code version, so a run at a later version writes its own
-# file (a curves_to holding other jobs' curves stops the run rather than drop them).
-curves_to: policies/figure4_training-0.5.0.parquet
+# Every finished run's curves, one file, shipped in git (0.6.0: CAV followers judged by their own bound).
+# Earlier figures stay: policies/figure4_training-0.5.0.parquet (the safe bound, seeds 0-6),
+# figure4_training-0.4.4.parquet (the IDM bound) and figure4_training.parquet (0.4.3, seeds 0-6). Job ids carry
+# the code version, so a run at a later version writes its own file (a curves_to holding other jobs' curves
+# stops the run rather than drop them).
+curves_to: policies/figure4_training-0.6.0.parquet
