@@ -37,30 +37,33 @@ from trustmarl_cli.train.jobs import job_dir
 ROOT = Path(__file__).resolve().parents[1]
 
 # (jobs, sha256 of their ids joined by ",") of every matrix in experiments/ and experiments/train/, expanded with
-# code_version "golden" and no policies, taken from the tree before variants existed (066eb19).
+# code_version "golden" and no policies, taken from the tree before variants existed (066eb19). The run matrices'
+# digests were taken again at 0.6.0, whose `trust.evidence.cav_followers` changed the default judging and so every
+# scenario's dump (test_deceptive.py, 'a default scenario dumps exactly as before'); at 0.5.0 this test held
+# with 066eb19's values, so the variants axis itself changed no id.
 IDS_BEFORE_VARIANTS = {
-    "ablation-ci.yaml": (10, "4242b93becb0c416"),
-    "ablation.yaml": (150, "0c16f733c9a51e6c"),
-    "capacity-ci.yaml": (16, "0d892fd4332a5d1c"),
-    "capacity.yaml": (960, "bc5be297e3b4d7cc"),
-    "dynamic-ci.yaml": (4, "dd8735942bb04923"),
-    "dynamic.yaml": (40, "9c5a3073315c3bea"),
-    "games-margins.yaml": (30, "5f2ed1dc65bfdaef"),
-    "learned-2400-idm.yaml": (10, "96c284691b4c9265"),
-    "learned-2400.yaml": (20, "13295a2b64d18d8b"),
-    "learned-900-idm.yaml": (100, "1fc90d11f00c12b0"),
-    "learned-900.yaml": (140, "c81d3a46bbd3e877"),
-    "learned-eval.yaml": (60, "3eefe5f0419c45c1"),
-    "paper-ci.yaml": (16, "5cfdaa1759b05baa"),
-    "paper.yaml": (480, "ca35f18f60a71506"),
-    "quick.yaml": (120, "fe44a2845f40dd46"),
-    "recovery-ci.yaml": (8, "2c0d85ea7199022d"),
-    "recovery.yaml": (120, "e45f0d5783067fee"),
-    "trust-mixed.yaml": (6, "0919dc026abadba2"),
-    "trust-single-aggressive.yaml": (5, "2878a47098663e97"),
-    "trust-single-cooperative.yaml": (5, "fcaf4007fa22fcbe"),
-    "trust-single-normal.yaml": (5, "2e2df770fa984dcd"),
-    "trust.yaml": (24, "f6ca26cc135ad3b6"),
+    "ablation-ci.yaml": (10, "ccc08fe529fa2f38"),
+    "ablation.yaml": (150, "d806148d6c6f593d"),
+    "capacity-ci.yaml": (16, "660eba00a87e99a4"),
+    "capacity.yaml": (960, "1d87100f0d3c3d78"),
+    "dynamic-ci.yaml": (4, "8970edae720d6188"),
+    "dynamic.yaml": (40, "e13dc9f8f4ecfa15"),
+    "games-margins.yaml": (30, "c94bd28d68142578"),
+    "learned-2400-idm.yaml": (10, "e898d6267bf14a95"),
+    "learned-2400.yaml": (20, "4830ff2757975d12"),
+    "learned-900-idm.yaml": (100, "89e166549d027368"),
+    "learned-900.yaml": (140, "b3456bde8d6b97a8"),
+    "learned-eval.yaml": (60, "884e1ff99a5ccfcd"),
+    "paper-ci.yaml": (16, "2ee39e94c424c498"),
+    "paper.yaml": (480, "8f9aae1fe21c4128"),
+    "quick.yaml": (120, "c4c389017059ee2c"),
+    "recovery-ci.yaml": (8, "2f6c07ed7b06b707"),
+    "recovery.yaml": (120, "8a21f706bc3cbe60"),
+    "trust-mixed.yaml": (6, "c2976d49b770db6c"),
+    "trust-single-aggressive.yaml": (5, "86f1ae73eb9697d1"),
+    "trust-single-cooperative.yaml": (5, "84e80d34c11b6803"),
+    "trust-single-normal.yaml": (5, "ec2da0c2cb6771e7"),
+    "trust.yaml": (24, "cb1e4cb3ebac6c9b"),
 }
 TRAINING_IDS_BEFORE_VARIANTS = {
     "figure4-ci.yaml": (5, "092774a03742423b"),
