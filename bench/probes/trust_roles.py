@@ -49,9 +49,8 @@ def observations_of(job: JobSpec) -> np.ndarray:
 
     def recording(self, time_s, group, role, delta, trust, switched=None):
         if scenario.warmup_s <= time_s < scenario.end_of_collection_s and delta.size:
-            after = group if switched is None else np.where((group == DECEPTIVE_BEFORE) & switched, DECEPTIVE_AFTER,
-                                                            group)  # the table's own grouping
-            rows.append(np.stack([role, after, delta, trust], axis=1).astype(float))
+            rows.append(np.stack([role, trust_totals.reporting_group(group, switched), delta, trust],
+                                 axis=1).astype(float))  # the table's own grouping
         return original(self, time_s, group, role, delta, trust, switched)
 
     trust_totals.TrustTotals.add_observations = recording

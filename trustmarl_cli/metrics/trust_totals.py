@@ -23,6 +23,14 @@ N_GROUPS = 6
 ROLE_NAMES = ("target_follower", "cut_in", "close_follower", "leader_brake")  # episode.trust_observer.ROLES
 
 
+def reporting_group(group: np.ndarray, switched: np.ndarray | None) -> np.ndarray:
+    """The trusted vehicles' reporting groups: a deceptive driver that had switched (`switched`, None: nobody had)
+    counts as DECEPTIVE_AFTER, every other vehicle as its style code."""
+    if switched is None:
+        return group
+    return np.where((group == DECEPTIVE_BEFORE) & switched, DECEPTIVE_AFTER, group)
+
+
 class TrustTotals:
     """Sums per trust-table interval (rows) plus whole-episode means over CAV decision steps."""
 
@@ -58,8 +66,7 @@ class TrustTotals:
         `switched`: whether a deceptive trusted vehicle had switched before this step (None: nobody had)."""
         if not delta.size:
             return
-        if switched is not None:
-            group = np.where((group == DECEPTIVE_BEFORE) & switched, DECEPTIVE_AFTER, group)
+        group = reporting_group(group, switched)
         flat = (role * N_GROUPS + group) * 2 + delta.astype(np.int64)
         self.role_delta_counts += np.bincount(flat, minlength=self.role_delta_counts.size).reshape(
             self.role_delta_counts.shape)
