@@ -123,7 +123,7 @@ def test_the_robustness_table_names_per_variant_only_the_differences_whose_ci_ex
     assert lines[3] == ("| `deceptive-0.3` | travel time **+0.90 ± 0.30 s** (hurts) | n/a | n/a | "
                         "conflicts **−2.0 ± 1.5 points** (helps) |")
     assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in lines[5]
-    assert "in `trust-marl` 9.3-12.6 % of the games" in lines[5]
+    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in lines[5]
 
 
 def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep_and_table_2s_point(tmp_path):

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
+from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.safe_following import safe_following_accel
 from trustmarl_cli.trust import (
     PairMemory,
@@ -19,6 +20,7 @@ from trustmarl_cli.trust import (
     delta_cut_in,
     delta_leader_brake,
     delta_target_follower,
+    free_road_speed_mps,
     kept_plan,
     efficiency_reward,
     mean_neighbour_trust,
@@ -267,6 +269,36 @@ def test_a_cav_close_follower_is_judged_by_its_own_bound():
     np.testing.assert_array_equal(delta, [1.0, 0.0, 0.0])
     by_idm = delta_close_follower(gap, gap, speed, speed, EVIDENCE)
     np.testing.assert_array_equal(by_idm, [0.0, 0.0, 0.0])
+
+
+def test_the_free_road_speed_is_where_nominal_idms_wish_to_speed_up_equals_the_margin():
+    """a (1 - (v/v_d)^4) = Δa_th at the free-road speed (Eq 1, Table 2): 30 (0.7)^(1/4) = 27.4 m/s."""
+    v = free_road_speed_mps(EVIDENCE)
+    assert v == pytest.approx(30.0 * 0.7 ** 0.25)
+    wish = idm.idm_acceleration(np.array([v]), np.array([1e9]), np.array([v]))[0]  # no leader in sight
+    assert wish == pytest.approx(EVIDENCE.nominal_brake_margin_mps2, abs=1e-6)
+    assert free_road_speed_mps(EVIDENCE.model_copy(update={"nominal_brake_margin_mps2": 1.0})) == 0.0
+
+
+def test_the_readings_of_a_human_close_follower():
+    """At 30 m/s nominal IDM brakes harder than Δa_th behind any gap under about 2.3 s, so by-idm reads a settled
+    1.5 s follower as too close and a 2.6 s one as courteous; headway-at-free-road takes no evidence from either and
+    still reads a 0.8 s tailgater as δ = 0; below the free-road speed it agrees with by-idm. tailgating-only keeps
+    every δ = 0 and takes no evidence from a gap by-idm calls courteous."""
+    speed = np.array([30.0, 30.0, 30.0, 25.0, 25.0])
+    gap = speed * np.array([1.5, 2.6, 0.8, 1.2, 2.5])  # [m]
+    readings = {r: EVIDENCE.model_copy(update={"human_close_followers": r})
+                for r in ("headway-at-free-road", "tailgating-only")}
+    by_idm = delta_close_follower(gap, gap, speed, speed, EVIDENCE)
+    np.testing.assert_array_equal(by_idm, [0.0, 1.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(delta_close_follower(gap, gap, speed, speed, readings["headway-at-free-road"]),
+                                  [np.nan, np.nan, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(delta_close_follower(gap, gap, speed, speed, readings["tailgating-only"]),
+                                  [0.0, np.nan, 0.0, 0.0, np.nan])
+    # a CAV follower keeps its own law under every reading
+    own_law = np.array([0.5, 0.5, -1.0, np.nan, np.nan])
+    for evidence in readings.values():
+        assert delta_close_follower(gap, gap, speed, speed, evidence, own_law)[:3].tolist() == [1.0, 1.0, 0.0]
 
 
 def test_yielding_follower_gains_and_closing_follower_loses_trust():

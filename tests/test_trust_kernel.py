@@ -30,6 +30,10 @@ EVIDENCE = (
                       reason_brake_mps2=0.0, min_judge_speed_mps=0.0, plan_margin_mps2=0.0),
     TrustEvidenceSpec(planned_followers="by-gap"),  # the 0.4.3 reading: plans are not looked at
     TrustEvidenceSpec(cav_followers="by-idm"),  # the 0.5.0 reading: CAV followers judged by nominal IDM too
+    TrustEvidenceSpec(human_close_followers="tailgating-only"),  # a longer gap is no evidence
+    TrustEvidenceSpec(human_close_followers="headway-at-free-road"),  # the headway rule alone at the free-road speed
+    # no brake margin: the free-road speed is v_d itself, where the draws' speeds sit on it
+    TrustEvidenceSpec(human_close_followers="headway-at-free-road", nominal_brake_margin_mps2=0.0),
 )
 # the CAVs' car-following bound: IDM (None), the learned methods' safe bound, and a tighter one
 CAV_BOUNDS = (None, SafeBoundSpec(), SafeBoundSpec(reaction_time_s=0.5, max_decel_mps2=6.0, min_gap_m=0.0))

@@ -10,11 +10,14 @@ as samples), the statistic of issue 7's single-style acceptance. Mean trust unde
 δ, so a group whose δ = 1 share sits near τ is not separated by trust.
 
 Backs: docs/decisions/trust_integration.md, 'Single-style populations, by role' (section 8) and 'CAV followers',
-and docs/decisions/where_trust_matters.md (trust towards aggressive drivers at 1,200 veh/h).
+'Human close followers', and docs/decisions/where_trust_matters.md (trust towards aggressive drivers at
+1,200 veh/h).
 
     .venv/bin/python bench/probes/trust_roles.py experiments/trust-single-{cooperative,normal,aggressive}.yaml
     .venv/bin/python bench/probes/trust_roles.py experiments/robustness.yaml --variant default-mix \
         --methods trust-marl game-theory --seeds 0 1
+    .venv/bin/python bench/probes/trust_roles.py experiments/close-follower-readings-1200.yaml \
+        --methods human game-theory trust-marl --close-follower-states
 """
 
 from __future__ import annotations
@@ -40,25 +43,63 @@ GROUP_NAMES = {**dict(enumerate(STYLE_NAMES)), DECEPTIVE_BEFORE: "deceptive, bef
                DECEPTIVE_AFTER: "deceptive, after it"}  # trust_totals' reporting groups
 
 
+COLUMNS = ("role", "group", "delta", "trust", "follower_speed", "leader_speed", "gap")  # of observations_of's rows
+
+
 def observations_of(job: JobSpec) -> np.ndarray:
-    """[n, 4] rows (role, style, δ, trust) of one episode's δ observations in the collection window."""
+    """[n, 7] rows (COLUMNS) of one episode's δ observations in the collection window: role, style, δ, trust, and
+    the judged vehicle's speed, the judging CAV's speed and the CAV's own-lane follower gap at the step [m/s, m]
+    (the close follower's state; read for that role only)."""
+    from trustmarl_cli.episode import trust_observer
     from trustmarl_cli.episode.loop import run_episode
 
-    scenario, rows = job.scenario, []
-    original = trust_totals.TrustTotals.add_observations
+    scenario, rows, state = job.scenario, [], {}
+    original_add, original_observe = trust_totals.TrustTotals.add_observations, trust_observer.TrustObserver.observe
+
+    def observing(self, time_s, road, human, accel_now, is_cav, slots):
+        seen = original_observe(self, time_s, road, human, accel_now, is_cav, slots)
+        state["step"] = np.stack([road.speed[seen.trusted], road.speed[seen.truster],
+                                  human.own.follower_gap[seen.truster]], axis=1)
+        return seen
 
     def recording(self, time_s, group, role, delta, trust, switched=None):
         if scenario.warmup_s <= time_s < scenario.end_of_collection_s and delta.size:
-            rows.append(np.stack([role, trust_totals.reporting_group(group, switched), delta, trust],
-                                 axis=1).astype(float))  # the table's own grouping
-        return original(self, time_s, group, role, delta, trust, switched)
+            rows.append(np.concatenate([np.stack([role, trust_totals.reporting_group(group, switched), delta, trust],
+                                                 axis=1).astype(float), state["step"]], axis=1))  # the table's grouping
+        return original_add(self, time_s, group, role, delta, trust, switched)
 
     trust_totals.TrustTotals.add_observations = recording
+    trust_observer.TrustObserver.observe = observing
     try:
         run_episode(job)
     finally:
-        trust_totals.TrustTotals.add_observations = original
-    return np.concatenate(rows) if rows else np.zeros((0, 4))
+        trust_totals.TrustTotals.add_observations = original_add
+        trust_observer.TrustObserver.observe = original_observe
+    return np.concatenate(rows) if rows else np.zeros((0, len(COLUMNS)))
+
+
+SPEED_BINS_MPS = (0.0, 25.0, 27.4, 29.0, 30.0, np.inf)  # 27.4: trust.evidence.free_road_speed_mps at Table 2
+HEADWAY_BINS_S = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0)  # up to relevant_time_gap_s
+
+
+def close_follower_states(per_job: list[tuple[JobSpec, np.ndarray]]):
+    """Per style and bin of the follower's speed, of its time headway, and for settled followers (1.5-3 s,
+    |Δv| ≤ 0.1 m/s): close-follower observations and their δ = 1 share."""
+    obs = np.concatenate([o for _, o in per_job]) if per_job else np.zeros((0, len(COLUMNS)))
+    obs = obs[obs[:, 0] == trust_totals.ROLE_NAMES.index("close_follower")]
+    speed, headway = obs[:, 4], obs[:, 6] / np.maximum(obs[:, 4], 1e-9)
+    settled = (headway > 1.5) & (np.abs(obs[:, 4] - obs[:, 5]) <= 0.1)
+    for s in np.unique(obs[:, 1]).astype(int):
+        mine = obs[:, 1] == s
+        cells = []
+        for name, value, bins in (("speed", speed, SPEED_BINS_MPS), ("headway", headway, HEADWAY_BINS_S)):
+            for lo, hi in zip(bins[:-1], bins[1:]):
+                inside = mine & (value > lo) & (value <= hi)
+                if inside.any():
+                    cells.append((f"{name} ({lo:g}, {hi:g}]", int(inside.sum()), float(obs[inside, 2].mean())))
+        if (mine & settled).any():
+            cells.append(("settled, 1.5-3 s", int((mine & settled).sum()), float(obs[mine & settled, 2].mean())))
+        yield GROUP_NAMES[s], cells
 
 
 def summary_rows(per_job: list[tuple[JobSpec, np.ndarray]]):
@@ -87,6 +128,8 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=None, help="only these methods (or aliases)")
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="only these seeds")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    parser.add_argument("--close-follower-states", action="store_true",
+                        help="also the close followers' δ = 1 share by speed, headway and settled following")
     args = parser.parse_args()
     jobs = [job for path in args.matrices
             for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())
@@ -103,6 +146,11 @@ def main() -> None:
         for style, role, n, share, mean, half, n_seeds in summary_rows(mine):
             interval = f"[{mean - half:.3f}, {mean + half:.3f}]" if np.isfinite(half) else "-"
             print(f"{style:<30} {role:<16} {n:7d} {share:9.3f} {mean:6.3f}  {interval} ({n_seeds})")
+        if args.close_follower_states:
+            print(f"{'group':<30} {'close follower':<20} {'n obs':>7} {'δ=1 share':>9}")
+            for style, cells in close_follower_states(mine):
+                for label, n, share in cells:
+                    print(f"{style:<30} {label:<20} {n:7d} {share:9.3f}")
 
 
 if __name__ == "__main__":

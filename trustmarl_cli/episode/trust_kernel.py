@@ -22,6 +22,7 @@ from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.update import PairMemory, observe_interactions
+from trustmarl_cli.trust.evidence import free_road_speed_mps
 
 
 def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
@@ -78,7 +79,9 @@ def _thresholds(scan_range_m: float, evidence: TrustEvidenceSpec) -> np.ndarray:
     return np.array([scan_range_m, evidence.relevant_time_gap_s, evidence.yield_margin_mps2, evidence.gap_tolerance_m,
                      evidence.courteous_time_gap_s, evidence.plan_margin_mps2, evidence.cut_in_min_time_gap_s,
                      evidence.cut_in_min_ttc_s, evidence.nominal_brake_margin_mps2, evidence.close_follow_headway_s,
-                     evidence.min_judge_speed_mps, evidence.reason_brake_mps2, evidence.hard_brake_mps2], dtype=float)
+                     evidence.min_judge_speed_mps, evidence.reason_brake_mps2, evidence.hard_brake_mps2,
+                     free_road_speed_mps(evidence) if evidence.human_close_followers == "headway-at-free-road"
+                     else np.inf, 0.0 if evidence.human_close_followers == "tailgating-only" else 1.0], dtype=float)
 
 
 def update_in_order(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np.ndarray, delta: np.ndarray,

@@ -36,9 +36,10 @@ def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, 
     follower towards it); `own_law` per vehicle what its follower's own bound allows towards it (NaN: judged by
     nominal IDM); `thresholds` the evidence's, in the order `trust_kernel._thresholds` lists them."""
     (scan, relevant_gap, yield_margin, gap_tol, courteous_gap, plan_margin, cut_gap_min, cut_ttc_min,
-     brake_margin, close_headway, judge_speed, reason_brake, hard_brake) = (
+     brake_margin, close_headway, judge_speed, reason_brake, hard_brake, free_road_speed, credit_gaps) = (
         thresholds[0], thresholds[1], thresholds[2], thresholds[3], thresholds[4], thresholds[5], thresholds[6],
-        thresholds[7], thresholds[8], thresholds[9], thresholds[10], thresholds[11], thresholds[12])
+        thresholds[7], thresholds[8], thresholds[9], thresholds[10], thresholds[11], thresholds[12],
+        thresholds[13], thresholds[14] > 0.0)
     n, m = x.shape[0], intent_cav.shape[0]
     count = 0
     # target_follower (`delta_target_follower`): j yields, or leaves a courteous gap that does not shrink; a
@@ -84,10 +85,17 @@ def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, 
             continue
         change = follower_gap[v] - prev_follower_gap[slots[v]]  # [m]
         follow_gap = _time_gap(follower_gap[v], speed[back])
+        credit = True  # whether a longer gap earns δ = 1 (`human_close_followers`)
         if own_law[v] == own_law[v]:  # a CAV follower judged by its own bound: no headway norm
             too_close = own_law[v] < -brake_margin
+        elif speed[back] >= free_road_speed:  # headway-at-free-road: the headway rule alone
+            credit = False
+            too_close = follow_gap < close_headway
         else:
+            credit = credit_gaps
             too_close = nominal[n + v] < -brake_margin or follow_gap < close_headway
+        if not (too_close or credit):
+            continue
         unsettled = change > gap_tol if too_close else change < -gap_tol
         if not (speed[back] >= judge_speed and follow_gap <= relevant_gap and not unsettled):
             continue

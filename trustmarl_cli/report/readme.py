@@ -137,11 +137,11 @@ def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None
 
 def render_learned_900(root: Path) -> str:
     safe, idm = root / "learned-900", root / "learned-900-idm"
-    rows = learned_control_rows(safe, "safe", methods=("human", "rule-based", *LEARNED))  # game-theory: Table 3
+    # the two game methods (trust-marl against marl-gt is the question); game-theory is in Table 3, marl's and
+    # noncoop-marl's rows are in the full reports, so the README's table stays one screen
+    rows = learned_control_rows(safe, "safe", methods=("human", "rule-based", *LEARNED_WITH_GAME))
     if idm.is_dir():
-        # the idm rows of the two game methods (trust-marl against marl-gt is the question); marl's and
-        # noncoop-marl's are in the idm folder's report
-        idm_rows = learned_control_rows(idm, "idm", methods=LEARNED_WITH_GAME)
+        idm_rows = learned_control_rows(idm, "idm", methods=("trust-marl",))  # safe against idm: the bound's question
         # each idm row goes right after the safe row of its method and penetration
         placed = []
         for row in rows:
@@ -281,13 +281,13 @@ def render_where_trust_matters(root: Path) -> str:
     tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, "
              f"{int(words.get(HURTS, 0))} hurt, {int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
-             + "; at 90 % about one in ten null differences reads 'helps' or 'hurts' by chance.*")
+             + " (by chance alone about one in ten reads 'helps' or 'hurts' at 90 %).*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
     if shares:
-        tally = tally[:-1] + (" Trust changed the type, outcome or plans of a trust-typed game (against the same game "
-                              f"typed without trust) in {' and '.join(shares)} of the games, by variant.*")
+        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (type, outcome or "
+                              "plans against the same game typed without trust), by variant.*")
     header = ["variant", *(h for h, _ in ROBUSTNESS_COMPARISONS)]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 

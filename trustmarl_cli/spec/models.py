@@ -269,6 +269,15 @@ class TrustEvidenceSpec(_Frozen):
         "nominal IDM driver and close_follow_headway_s like any follower (0.5.0, which read the bound's "
         "1.0 s + s0 following as tailgating). docs/decisions/trust_integration.md, 'CAV followers'",
     )
+    human_close_followers: Literal["by-idm", "headway-at-free-road", "tailgating-only"] = Field(
+        "by-idm", exclude_if=lambda value: value == "by-idm",
+        description="close follower that is a human driver (or any follower when the CAVs drive by IDM): by-idm: "
+        "too close against nominal IDM or close_follow_headway_s is δ = 0, a settled longer gap δ = 1 (0.6.0); "
+        "headway-at-free-road: at or above `trust.evidence.free_road_speed_mps` only a headway below "
+        "close_follow_headway_s is evidence (δ = 0); tailgating-only: too close is δ = 0 and a longer gap is no "
+        "evidence, as a leader driving on is none. Left out of the dump at by-idm, so every job keeps its id. "
+        "docs/decisions/trust_integration.md, 'Human close followers'",
+    )
     leader_brake_period_s: float = Field(
         5.0, ge=0.0, le=600.0, description="at most one leader-braking update per pair in this period [s]"
     )

@@ -23,6 +23,7 @@ from trustmarl_cli.trust.evidence import (
     delta_cut_in,
     delta_leader_brake,
     delta_target_follower,
+    free_road_speed_mps,
     kept_plan,
 )
 from trustmarl_cli.trust.update import (
@@ -46,6 +47,7 @@ __all__ = [
     "delta_cut_in",
     "delta_leader_brake",
     "delta_target_follower",
+    "free_road_speed_mps",
     "kept_plan",
     "efficiency_reward",
     "mean_neighbour_trust",

@@ -75,6 +75,18 @@ def delta_cut_in(gap_m, cav_speed_mps, cutter_speed_mps, evidence: TrustEvidence
     return courteous.astype(float)
 
 
+def free_road_speed_mps(evidence: TrustEvidenceSpec) -> float:
+    """The speed from which nominal IDM's wish to speed up, a(1 - (v/v_d)^δ) (Eq 1, Table 2's a and v_d),
+    is no larger than `nominal_brake_margin_mps2` [m/s]: 27.4 m/s with Table 2's values.
+
+    From there on the nominal driver 'brakes harder than the margin' behind gaps whose interaction term is as
+    small as that wish (at v_d, below about 2.3 s of headway), so its verdict on a follower's gap judges the
+    follower's desired speed, not its courtesy; 0 when the margin is at least a (no speed is judged then).
+    """
+    headroom = 1.0 - evidence.nominal_brake_margin_mps2 / idm.MAX_ACCEL
+    return idm.DESIRED_SPEED * headroom ** (1.0 / idm.DELTA) if headroom > 0.0 else 0.0
+
+
 def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_speed_mps,
                          evidence: TrustEvidenceSpec, own_law_accel_mps2=np.nan) -> np.ndarray:
     """j has followed CAV i in its lane since the last judging: does it keep the gap a nominal driver would?
@@ -92,6 +104,11 @@ def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_spe
     at this gap (`traffic.safe_following.safe_following_accel`; NaN: judged by nominal IDM), and it is too
     close only where that bound brakes harder than `nominal_brake_margin_mps2` (docs/decisions/
     trust_integration.md, 'CAV followers'). The headway rule is a human driver's norm and does not apply.
+
+    `human_close_followers` picks how a follower judged by nominal IDM is read: 'by-idm' as above;
+    'headway-at-free-road': at or above `free_road_speed_mps` the headway rule alone, a longer gap no evidence;
+    'tailgating-only': too close is δ = 0, a longer gap no evidence (docs/decisions/trust_integration.md,
+    'Human close followers').
     """
     gap = np.asarray(gap_now_m, dtype=float)
     speed = np.asarray(follower_speed_mps, dtype=float)
@@ -100,12 +117,18 @@ def delta_close_follower(gap_now_m, gap_before_m, follower_speed_mps, leader_spe
     dropping_back = change > evidence.gap_tolerance_m
     closing_in = change < -evidence.gap_tolerance_m
     nominal = idm.idm_acceleration(speed, np.maximum(gap, idm.MIN_SPACING), np.asarray(leader_speed_mps, dtype=float))
-    by_idm = (nominal < -evidence.nominal_brake_margin_mps2) | (headway < evidence.close_follow_headway_s)
+    tailgating = headway < evidence.close_follow_headway_s
+    by_idm = (nominal < -evidence.nominal_brake_margin_mps2) | tailgating
     own_law = np.broadcast_to(np.asarray(own_law_accel_mps2, dtype=float), by_idm.shape)
-    too_close = np.where(np.isnan(own_law), by_idm, own_law < -evidence.nominal_brake_margin_mps2)
+    by_nominal = np.isnan(own_law)
+    reading = evidence.human_close_followers
+    free_road = by_nominal & (reading == "headway-at-free-road") & (speed >= free_road_speed_mps(evidence))
+    too_close = np.where(by_nominal, np.where(free_road, tailgating, by_idm),
+                         own_law < -evidence.nominal_brake_margin_mps2)
+    no_credit = free_road | (by_nominal & (reading == "tailgating-only"))  # a longer gap is no evidence
     delta = np.full(headway.shape, NO_EVIDENCE)
     delta = np.where(too_close & ~dropping_back, 0.0, delta)
-    delta = np.where(~too_close & ~closing_in, 1.0, delta)
+    delta = np.where(~too_close & ~closing_in & ~no_credit, 1.0, delta)
     judged = (speed >= evidence.min_judge_speed_mps) & (headway <= evidence.relevant_time_gap_s)
     return np.where(judged, delta, NO_EVIDENCE)
 
