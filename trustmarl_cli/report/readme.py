@@ -189,7 +189,7 @@ def render_learned_2400(root: Path) -> str:
             rows.append(["`human`", "", *(_num(base.get(m, math.nan), d) for m, _, d in CAPACITY_COLUMNS),
                          str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
         for method, mine in _by_method(paired).groupby("method", sort=False):
-            if bound == "idm" and method not in LEARNED:
+            if bound == "idm" and method != "trust-marl":  # safe against idm: the bound's question
                 continue
             by_metric = mine.set_index("metric")
             events = safety.loc[method]
