@@ -276,3 +276,19 @@ def test_safety_events_count_totals_and_the_seeds_that_had_one():
     assert summary.loc["trust-marl", "n_collisions_total"] == 3 and summary.loc["trust-marl", "n_collisions_seeds"] == 2
     assert summary.loc["human", "n_teleports_total"] == 3 and summary.loc["human", "n_teleports_seeds"] == 1
     assert summary.loc["human", "n_seeds"] == 3 and summary.loc["human", "n_emergency_brakings_total"] == 0
+
+
+def test_the_training_plot_adds_a_panel_of_the_last_curriculum_stage(tmp_path):
+    """With stages, a second panel draws the last stage on its own scale (the first stages' low returns would hide
+    how the lines end); without, one panel as before."""
+    steps = np.arange(0.0, 1000.0, 100.0)
+    curves = pd.DataFrame({"algorithm": "masac", "method": "trust-marl", "env_steps": steps,
+                           "mean": np.where(steps < 500, -25.0, -1.0), "ci_half_width": 0.5, "n_seeds": 3})
+    from trustmarl_cli.report.figures import plot_training
+
+    two = matplotlib.image.imread(plot_training(curves, tmp_path / "two.png", stage_starts={"1": 0.0, "2": 500.0}))
+    one = matplotlib.image.imread(plot_training(curves, tmp_path / "one.png"))
+    assert two.shape[1] == 1.5 * one.shape[1] and two.shape[0] == one.shape[0]  # 12 in against 8 in wide
+    # the right panel's curve spans the zoomed scale: many coloured pixels in its right third
+    right = two[:, int(two.shape[1] * 0.75):, :3]
+    assert (np.abs(right - right.mean(axis=2, keepdims=True)).max(axis=2) > 0.2).sum() > 200

@@ -375,31 +375,44 @@ def plot_training(curves: pd.DataFrame, out_path: Path, *, stage_starts: Mapping
     """Figure 4 style: episodic reward against environment steps, one line per (algorithm, method), CI shaded.
 
     `curves` holds `stats.training_curves` rows. `stage_starts` (curriculum stage -> first env step)
-    draws a dotted vertical line per stage.
+    draws a dotted vertical line per stage and, with two stages or more, a second panel of the last stage alone
+    on its own reward scale: the first stages' low returns would otherwise hide how the lines end.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8.0, 4.5), layout="constrained")
+    stage_starts = dict(stage_starts or {})
+    last_stage = max(stage_starts.items(), key=lambda item: item[1]) if len(stage_starts) > 1 else None
+    zoomed = last_stage is not None and bool((curves["env_steps"] >= last_stage[1]).any())
+    fig = Figure(figsize=(12.0 if zoomed else 8.0, 4.5), layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.subplots()
+    axes = fig.subplots(1, 2, width_ratios=(2, 1)) if zoomed else [fig.subplots()]
     lines = curves.groupby(["algorithm", "method"], sort=True)
     algorithms_with_one_method = curves.groupby("algorithm")["method"].nunique() == 1
     for (algorithm, method), rows in lines:
         label = algorithm if algorithms_with_one_method.get(algorithm, False) else f"{algorithm} ({method})"
         n = int(rows["n_seeds"].max())
-        half = rows["ci_half_width"].fillna(0.0)
-        line = ax.plot(rows["env_steps"], rows["mean"], label=f"{label} (n={n})")[0]
-        ax.fill_between(rows["env_steps"], rows["mean"] - half, rows["mean"] + half, color=line.get_color(),
-                        alpha=0.2, linewidth=0)
-    for stage, start in (stage_starts or {}).items():
+        for k, ax in enumerate(axes):
+            shown = rows if k == 0 else rows[rows["env_steps"] >= last_stage[1]]
+            half = shown["ci_half_width"].fillna(0.0)
+            line = ax.plot(shown["env_steps"], shown["mean"], label=f"{label} (n={n})")[0]
+            ax.fill_between(shown["env_steps"], shown["mean"] - half, shown["mean"] + half,
+                            color=line.get_color(), alpha=0.2, linewidth=0)
+    ax = axes[0]
+    for stage, start in stage_starts.items():
         ax.axvline(start, color="grey", linestyle=":", linewidth=1.0)
         ax.text(start, 1.0, f" {stage}", transform=ax.get_xaxis_transform(), fontsize="x-small", color="grey",
                 va="top", rotation=90)
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    ax.legend(frameon=False, fontsize="small", title=f"mean over training seeds, band: {level * 100:g} % CI")
+    for ax in axes:
+        ax.set_xlabel("environment steps")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    axes[0].legend(frameon=False, fontsize="small", title=f"mean over training seeds, band: {level * 100:g} % CI")
+    if zoomed:
+        from matplotlib.ticker import MaxNLocator
+
+        axes[1].set_title(f"stage {last_stage[0]} alone (own scale)", fontsize="medium")
+        axes[1].xaxis.set_major_locator(MaxNLocator(4))
     out_path = Path(out_path)
     fig.savefig(out_path, dpi=110)
     return out_path
