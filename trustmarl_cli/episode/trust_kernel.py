@@ -20,9 +20,9 @@ from trustmarl_cli.episode.trust_roles import Intents, PreviousStep, RoleEvidenc
 from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
+from trustmarl_cli.trust.evidence import free_road_speed_mps
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.update import PairMemory, observe_interactions
-from trustmarl_cli.trust.evidence import free_road_speed_mps
 
 
 def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
