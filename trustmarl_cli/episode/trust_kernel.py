@@ -68,8 +68,8 @@ def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, a
         is_cav, slots, leader, follower, own.leader_gap, own.follower_gap, human.merge_encounter, nominal, own_law,
         previous.speed, previous.lane, previous.leader, previous.follower, previous.follower_gap,
         intents.cav, intents.follower, intents.gap_m, intents.lane, intents.plan_mps2,
-        _thresholds(scan_range_m, evidence), evidence.planned_followers == "by-plan", truster, trusted, role, delta,
-        watching)
+        _thresholds(scan_range_m, evidence), evidence.planned_followers == "by-plan",
+        evidence.human_close_followers != "tailgating-only", truster, trusted, role, delta, watching)
     return RoleEvidence(truster[:count], trusted[:count], role[:count], delta[:count], intents.cav[watching],
                         intents.follower[watching])
 
@@ -81,7 +81,7 @@ def _thresholds(scan_range_m: float, evidence: TrustEvidenceSpec) -> np.ndarray:
                      evidence.cut_in_min_ttc_s, evidence.nominal_brake_margin_mps2, evidence.close_follow_headway_s,
                      evidence.min_judge_speed_mps, evidence.reason_brake_mps2, evidence.hard_brake_mps2,
                      free_road_speed_mps(evidence) if evidence.human_close_followers == "headway-at-free-road"
-                     else np.inf, 0.0 if evidence.human_close_followers == "tailgating-only" else 1.0], dtype=float)
+                     else np.inf], dtype=float)
 
 
 def update_in_order(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np.ndarray, delta: np.ndarray,

@@ -30,16 +30,18 @@ def _time_gap(gap, speed):
 def judge_roles(time_s, prev_time_s, lane, x, length, speed, accel_now, is_cav, slots, leader, follower,
                 leader_gap, follower_gap, merge_encounter, nominal, own_law, prev_speed, prev_lane, prev_leader,
                 prev_follower, prev_follower_gap, intent_cav, intent_follower, intent_gap, intent_lane, intent_plan,
-                thresholds, by_plan, truster, trusted, role, delta, watching):
+                thresholds, by_plan, credit_gaps, truster, trusted, role, delta, watching):
     """Fill the judged pairs into `truster`, `trusted`, `role`, `delta` (m + 3n rows each) and `watching` (m);
     return how many pairs were judged. `nominal` is the kernel's IDM of 2n rows (each vehicle, then its
     follower towards it); `own_law` per vehicle what its follower's own bound allows towards it (NaN: judged by
-    nominal IDM); `thresholds` the evidence's, in the order `trust_kernel._thresholds` lists them."""
+    nominal IDM); `thresholds` the evidence's, in the order `trust_kernel._thresholds` lists them; `by_plan`
+    and `credit_gaps` the readings `planned_followers` and `human_close_followers` pick (`credit_gaps`: a
+    settled longer gap of a follower judged by nominal IDM earns δ = 1)."""
     (scan, relevant_gap, yield_margin, gap_tol, courteous_gap, plan_margin, cut_gap_min, cut_ttc_min,
-     brake_margin, close_headway, judge_speed, reason_brake, hard_brake, free_road_speed, credit_gaps) = (
+     brake_margin, close_headway, judge_speed, reason_brake, hard_brake, free_road_speed) = (
         thresholds[0], thresholds[1], thresholds[2], thresholds[3], thresholds[4], thresholds[5], thresholds[6],
         thresholds[7], thresholds[8], thresholds[9], thresholds[10], thresholds[11], thresholds[12],
-        thresholds[13], thresholds[14] > 0.0)
+        thresholds[13])
     n, m = x.shape[0], intent_cav.shape[0]
     count = 0
     # target_follower (`delta_target_follower`): j yields, or leaves a courteous gap that does not shrink; a

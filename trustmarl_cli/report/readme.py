@@ -39,6 +39,7 @@ SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
 LEARNED = ("trust-marl", "marl-gt", "marl", "noncoop-marl")  # the learned methods, in the tables' order
 LEARNED_WITH_GAME = ("trust-marl", "marl-gt")
+IDM_ROWS = ("trust-marl",)  # the methods shown under the idm bound too: safe against idm is the bound's question
 BASELINES = ("human", "rule-based", "game-theory")
 METHOD_ORDER = {m: i for i, m in enumerate((*BASELINES, "trust-sensitive-hv", *LEARNED))}
 
@@ -141,7 +142,7 @@ def render_learned_900(root: Path) -> str:
     # noncoop-marl's rows are in the full reports, so the README's table stays one screen
     rows = learned_control_rows(safe, "safe", methods=("human", "rule-based", *LEARNED_WITH_GAME))
     if idm.is_dir():
-        idm_rows = learned_control_rows(idm, "idm", methods=("trust-marl",))  # safe against idm: the bound's question
+        idm_rows = learned_control_rows(idm, "idm", methods=IDM_ROWS)
         # each idm row goes right after the safe row of its method and penetration
         placed = []
         for row in rows:
@@ -189,7 +190,7 @@ def render_learned_2400(root: Path) -> str:
             rows.append(["`human`", "", *(_num(base.get(m, math.nan), d) for m, _, d in CAPACITY_COLUMNS),
                          str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
         for method, mine in _by_method(paired).groupby("method", sort=False):
-            if bound == "idm" and method != "trust-marl":  # safe against idm: the bound's question
+            if bound == "idm" and method not in IDM_ROWS:
                 continue
             by_metric = mine.set_index("metric")
             events = safety.loc[method]
