@@ -134,8 +134,27 @@ def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep_and_table_
              **{f"{m}_mean": base + alpha + tau for m, base in (("collision_rate_pct", 5.0), ("mean_travel_time_s", 300.0),
                                                                ("mean_merge_zone_rms_jerk_mps3", 0.2))}}
             for alpha in (0.3, 0.6, 0.9) for tau in (0.3, 0.4, 0.5)]
-    pd.DataFrame(rows).to_csv(folder / "sensitivity.csv", index=False)
+    partial = [{**row, "method": "trust-sensitive-hv"} for row in rows if row["alpha_hat"] < 0.9 and row["tau"] < 0.5]
+    pd.DataFrame(rows + partial).to_csv(folder / "sensitivity.csv", index=False)
     _source(folder, "experiments/trust-sensitivity.yaml")
     lines = readme.render_trust_sensitivity(tmp_path).splitlines()
-    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % on `default-mix` (6.0 at (0.6, 0.4), 9 points); travel time "
-                        "moves at most 0.80 s, merge-zone jerk 0.800 m/s³.")
+    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % on `default-mix` (6.0 at the centre); travel time "
+                        "within 0.80 s, merge-zone jerk within 0.800 m/s³.")
+    assert lines[1].startswith("- `trust-sensitive-hv`: conflicts 5.6-6.0 % on `default-mix` (6.0 at the centre, 4 points)")
+
+
+def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_the_mean(tmp_path):
+    folder = tmp_path / "recovery"
+    folder.mkdir()
+    rows = [("trust-marl", 900.0, 0, 10, 0, None, None), ("trust-marl", 2400.0, 6, 3, 1, 412.4, 95.2),
+            ("rule-based", 900.0, 0, 10, 0, None, None), ("rule-based", 2400.0, 0, 0, 10, None, None)]
+    pd.DataFrame([{"variant": None, "method": m, "penetration": 70.0, "density": d, "n_seeds": 10,
+                   "n_recovered": rec, "n_no_drop": no, "n_beyond_horizon": beyond, "recovery_mean_s": mean,
+                   "recovery_ci_half_width": ci, "recovery_median_s": mean, "per_seed": ""}
+                  for m, d, rec, no, beyond, mean, ci in rows]).to_csv(folder / "table4_recovery.csv", index=False)
+    _source(folder, "experiments/recovery.yaml")
+    lines = readme.render_table4(tmp_path).splitlines()
+    assert lines[0] == "| method | 900 veh/h | 2,400 veh/h |"
+    assert lines[2] == "| `rule-based` | 10 no drop | 10 > horizon |"  # METHOD_ORDER: rule-based first
+    assert lines[3] == "| `trust-marl` | 10 no drop | 412 ± 95 s (6 of 10); 1 > horizon; 3 no drop |"
+    assert "`experiments/recovery.yaml`" in lines[5]

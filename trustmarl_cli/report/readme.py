@@ -190,7 +190,7 @@ def render_learned_2400(root: Path) -> str:
             rows.append(["`human`", "", *(_num(base.get(m, math.nan), d) for m, _, d in CAPACITY_COLUMNS),
                          str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
         for method, mine in _by_method(paired).groupby("method", sort=False):
-            if bound == "idm" and method not in IDM_ROWS:
+            if method not in IDM_ROWS:  # trust-marl under each bound; the other methods' rows: the full reports
                 continue
             by_metric = mine.set_index("metric")
             events = safety.loc[method]
@@ -301,9 +301,13 @@ def _table2_trust() -> tuple[float, float]:
     return default.alpha_hat, default.tau
 
 
+SENSITIVITY_POINTS = 9  # experiments/trust-sensitivity.yaml: α̂ × τ over 3 × 3 values
+
+
 def render_trust_sensitivity(root: Path) -> str:
     """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (Table 2's point
-    in brackets), and how far travel time and jerk move at most over any scenario's sweep."""
+    in brackets; the number of points where it is not the full 3 × 3), and how far travel time and jerk move at most
+    over any scenario's sweep."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
     alpha_hat, tau = _table2_trust()
@@ -314,15 +318,41 @@ def render_trust_sensitivity(root: Path) -> str:
             centre = group[(group["alpha_hat"] == alpha_hat) & (group["tau"] == tau)]
             values = group["collision_rate_pct_mean"]
             at = _num(float(centre["collision_rate_pct_mean"].iloc[0]), 1) if len(centre) else "n/a"
-            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` "
-                          f"({at} at ({alpha_hat:g}, {tau:g}), {len(group)} points)")
+            points = "" if len(group) == SENSITIVITY_POINTS else f", {len(group)} points"
+            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` ({at} at the centre{points})")
             for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
                 span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
                 spread[metric] = max(spread.get(metric, 0.0), span)
-        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time moves at most "
-                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk "
+        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time within "
+                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk within "
                      f"{_num(spread['mean_merge_zone_rms_jerk_mps3'], 3)} m/s³.")
     return "\n".join(lines) + "\n\n" + provenance(folder)
+
+
+def _recovery_cell(r: pd.Series) -> str:
+    """One method and demand of Table 4: the mean ± CI over the seeds that recovered and how many did, then the
+    runs that never fell below 90 % ("no drop") and those still below at the horizon, never folded into a number."""
+    parts = []
+    if r["n_recovered"]:
+        parts.append(f"{_num(r['recovery_mean_s'], 0)} ± {_num(r['recovery_ci_half_width'], 0)} s "
+                     f"({int(r['n_recovered'])} of {int(r['n_seeds'])})")
+    if r["n_beyond_horizon"]:
+        parts.append(f"{int(r['n_beyond_horizon'])} > horizon")
+    if r["n_no_drop"]:
+        parts.append(f"{int(r['n_no_drop'])} no drop")
+    return "; ".join(parts) or "n/a"
+
+
+def render_table4(root: Path) -> str:
+    """Table 4: recovery time after the CAV share drops, one row per method, one column per demand."""
+    folder = root / "recovery"
+    data = _by_method(_csv(folder, "table4_recovery.csv"))
+    densities = sorted(data["density"].unique())
+    cells = {(r["method"], r["density"]): _recovery_cell(r) for _, r in data.iterrows()}
+    rows = [[f"`{method}`", *(cells.get((method, d), "n/a") for d in densities)]
+            for method in dict.fromkeys(data["method"])]
+    header = ["method", *(f"{d:,.0f} veh/h" for d in densities)]
+    return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
