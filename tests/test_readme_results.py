@@ -152,9 +152,39 @@ def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_th
                    "n_recovered": rec, "n_no_drop": no, "n_beyond_horizon": beyond, "recovery_mean_s": mean,
                    "recovery_ci_half_width": ci, "recovery_median_s": mean, "per_seed": ""}
                   for m, d, rec, no, beyond, mean, ci in rows]).to_csv(folder / "table4_recovery.csv", index=False)
+    _claims(folder, ("recovery", "Section 6.2.5, Table 4", "recovers faster", "410 s vs > 1,000 s", "n/a",
+                     "not comparable"))
     _source(folder, "experiments/recovery.yaml")
     lines = readme.render_table4(tmp_path).splitlines()
     assert lines[0] == "| method | 900 veh/h | 2,400 veh/h |"
     assert lines[2] == "| `rule-based` | 10 no drop | 10 > horizon |"  # METHOD_ORDER: rule-based first
     assert lines[3] == "| `trust-marl` | 10 no drop | 412 ± 95 s (6 of 10); 1 > horizon; 3 no drop |"
-    assert "`experiments/recovery.yaml`" in lines[5]
+    assert lines[5] == ("- Section 6.2.5, Table 4, recovers faster: paper 410 s vs > 1,000 s, here n/a: "
+                        "**not comparable**.")
+    assert "`experiments/recovery.yaml`" in lines[7]
+
+
+def _claims(folder: Path, *rows: tuple[str, ...]) -> None:
+    pd.DataFrame([dict(zip(("key", "section", "claim", "paper", "measured", "verdict"), row)) for row in rows]).to_csv(
+        folder / "paper_vs_measured.csv", index=False)
+
+
+def test_the_figure5_table_gives_each_metric_over_the_penetrations_at_900_and_the_papers_verdicts(tmp_path):
+    folder = tmp_path / readme.FIGURE5_FOLDER
+    folder.mkdir()
+    rows = [{"variant": None, "method": method, "penetration": p, "density": d, "n_seeds": 10,
+             "collision_rate_pct_mean": base + p / 10, "mean_travel_time_s_mean": 300.0 + d / 100,
+             "mean_merge_zone_rms_jerk_mps3_mean": 0.2}
+            for method, base in (("trust-marl", 1.0), ("rule-based", 5.0)) for p in (0.0, 100.0) for d in (300.0, 900.0)]
+    pd.DataFrame(rows).to_csv(folder / "cells.csv", index=False)
+    _claims(folder, ("collisions", "Section 6.2.2, Figure 5 (top row)", "fewer collisions", "2.5 % vs 5.2 %",
+                     "1.6 % vs 8.9 %", "supported"), ("recovery", "Section 6.2.5", "x", "y", "z", "n/a"))
+    _source(folder, "experiments/paper-short.yaml")
+    lines = readme.render_figure5(tmp_path).splitlines()
+    assert lines[0] == ("| method | unsafe merges (%), 0 / 100 % CAV | travel time (s), 0 / 100 % CAV | "
+                        "merge-zone RMS jerk (m/s³), 0 / 100 % CAV |")
+    assert lines[2] == "| `rule-based` | 5.0 / 15.0 | 309.00 / 309.00 | 0.200 / 0.200 |"  # 900 veh/h only
+    assert lines[3] == "| `trust-marl` | 1.0 / 11.0 | 309.00 / 309.00 | 0.200 / 0.200 |"
+    assert lines[5:] == ["- Section 6.2.2, Figure 5 (top row), fewer collisions: paper 2.5 % vs 5.2 %, here "
+                         "1.6 % vs 8.9 %: **supported**.", "", lines[7]]  # only the Figure 5 claims
+    assert "`experiments/paper-short.yaml`" in lines[7]

@@ -80,11 +80,12 @@ def read_source(folder: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def _csv(folder: Path, name: str) -> pd.DataFrame:
+def _csv(folder: Path, name: str, *, as_text: bool = False) -> pd.DataFrame:
+    """A published CSV; `as_text` keeps every cell a string ("n/a" stays "n/a", not NaN)."""
     path = folder / name
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing (rerun `python -m trustmarl_cli.report.readme publish`)")
-    return pd.read_csv(path)
+    return pd.read_csv(path, dtype=str, keep_default_na=False) if as_text else pd.read_csv(path)
 
 
 def _link(folder: Path, name: str) -> str:
@@ -329,6 +330,36 @@ def render_trust_sensitivity(root: Path) -> str:
     return "\n".join(lines) + "\n\n" + provenance(folder)
 
 
+def paper_claim_lines(folder: Path, keys: Sequence[str]) -> list[str]:
+    """The report's verdict on each of the paper's headline numbers in `keys` (paper_vs_measured.csv): what the paper
+    printed, what these runs measured, and the verdict, one line each."""
+    claims = _csv(folder, "paper_vs_measured.csv", as_text=True).set_index("key")
+    return [f"- {claims.loc[key, 'section']}, {claims.loc[key, 'claim']}: paper {claims.loc[key, 'paper']}, here "
+            f"{claims.loc[key, 'measured']}: **{claims.loc[key, 'verdict']}**." for key in keys if key in claims.index]
+
+
+FIGURE5_FOLDER = "paper-short"  # the published Figure 5 runs (paper.yaml's cells at a shorter horizon)
+FIGURE5_DENSITY = 900.0  # the density of the paper's Figure 5 claims [veh/h]
+FIGURE5_CLAIMS = ("collisions", "travel_time", "jerk")
+
+
+def render_figure5(root: Path) -> str:
+    """Figure 5 at its claims' density: per method each metric's mean at every CAV penetration, low to high, then the
+    report's verdict on the paper's Figure 5 numbers."""
+    folder = root / FIGURE5_FOLDER
+    cells = _by_method(_csv(folder, "cells.csv"))
+    cells = cells[cells["density"] == FIGURE5_DENSITY]
+    penetrations = sorted(cells["penetration"].unique())
+    rows = []
+    for method in dict.fromkeys(cells["method"]):
+        mine = cells[cells["method"] == method].set_index("penetration")
+        rows.append([f"`{method}`", *(" / ".join(_num(mine[f"{m}_mean"].get(p, math.nan), d) for p in penetrations)
+                                      for m, _, d in PAIRED_COLUMNS)])
+    at = " / ".join(f"{p:g}" for p in penetrations)
+    header = ["method", *(f"{label}, {at} % CAV" for _, label, _ in PAIRED_COLUMNS)]
+    return "\n\n".join([_table(header, rows), "\n".join(paper_claim_lines(folder, FIGURE5_CLAIMS)), provenance(folder)])
+
+
 def _recovery_cell(r: pd.Series) -> str:
     """One method and demand of Table 4: the mean ± CI over the seeds that recovered and how many did, then the
     runs that never fell below 90 % ("no drop") and those still below at the horizon, never folded into a number."""
@@ -352,7 +383,7 @@ def render_table4(root: Path) -> str:
     rows = [[f"`{method}`", *(cells.get((method, d), "n/a") for d in densities)]
             for method in dict.fromkeys(data["method"])]
     header = ["method", *(f"{d:,.0f} veh/h" for d in densities)]
-    return "\n\n".join([_table(header, rows), provenance(folder)])
+    return "\n\n".join([_table(header, rows), *paper_claim_lines(folder, ("recovery",)), provenance(folder)])
 
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
