@@ -74,11 +74,11 @@ def test_the_learned_table_renders_means_paired_differences_and_authority(tmp_pa
     text = readme.render_learned_900(tmp_path)
     lines = text.splitlines()
     assert lines[0].startswith("| method | bound | CAV |")
-    human, rule, trust = lines[2], lines[3], lines[4]
+    human, trust = lines[2], lines[3]  # rule-based's rows are in Figure 5's table
     assert human.startswith("| `human` |  | 70 % | 5.0 | 300.00 |")
-    assert rule.startswith("| `rule-based` |  | 70 % |")
     assert "310.00 (**+10.00 ± 0.50**)" in trust and trust.endswith("| 0.61 | 0.020 |")
-    assert "9.9.9, 2026-12-23, `experiments/learned-900.yaml`" in text and "(docs/results/learned-900/report.md)" in text
+    assert "`rule-based`" not in text
+    assert "9.9.9, `experiments/learned-900.yaml`" in text and "(docs/results/learned-900/report.md)" in text
 
 
 def test_rewrite_fills_only_the_marked_blocks_and_refuses_an_unknown_one(tmp_path):
@@ -150,7 +150,8 @@ def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_th
             ("rule-based", 900.0, 0, 10, 0, None, None), ("rule-based", 2400.0, 0, 0, 10, None, None)]
     pd.DataFrame([{"variant": None, "method": m, "penetration": 70.0, "density": d, "n_seeds": 10,
                    "n_recovered": rec, "n_no_drop": no, "n_beyond_horizon": beyond, "recovery_mean_s": mean,
-                   "recovery_ci_half_width": ci, "recovery_median_s": mean, "per_seed": ""}
+                   "recovery_ci_half_width": ci, "recovery_median_s": mean, "recovery_min_s": ci,
+                   "recovery_max_s": mean and mean + ci, "per_seed": ""}
                   for m, d, rec, no, beyond, mean, ci in rows]).to_csv(folder / "table4_recovery.csv", index=False)
     _claims(folder, ("recovery", "Section 6.2.5, Table 4", "recovers faster", "410 s vs > 1,000 s", "n/a",
                      "not comparable"))
@@ -158,10 +159,10 @@ def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_th
     lines = readme.render_table4(tmp_path).splitlines()
     assert lines[0] == "| method | 900 veh/h | 2,400 veh/h |"
     assert lines[2] == "| `rule-based` | 10 no drop | 10 > horizon |"  # METHOD_ORDER: rule-based first
-    assert lines[3] == "| `trust-marl` | 10 no drop | 412 ± 95 s (6 of 10); 1 > horizon; 3 no drop |"
-    assert lines[5] == ("- Section 6.2.5, Table 4, recovers faster: paper 410 s vs > 1,000 s, here n/a: "
-                        "**not comparable**.")
-    assert "`experiments/recovery.yaml`" in lines[7]
+    assert lines[3] == "| `trust-marl` | 10 no drop | 412 s (95-508; 6 of 10); 1 > horizon; 3 no drop |"
+    assert lines[5] == "| the paper's claim | paper | here | verdict |"
+    assert lines[7] == "| recovery (Section 6.2.5) | 410 s vs > 1,000 s | n/a | **not comparable** |"
+    assert "`experiments/recovery.yaml`" in lines[9]
 
 
 def _claims(folder: Path, *rows: tuple[str, ...]) -> None:
@@ -181,10 +182,9 @@ def test_the_figure5_table_gives_each_metric_over_the_penetrations_at_900_and_th
                      "1.6 % vs 8.9 %", "supported"), ("recovery", "Section 6.2.5", "x", "y", "z", "n/a"))
     _source(folder, "experiments/paper-short.yaml")
     lines = readme.render_figure5(tmp_path).splitlines()
-    assert lines[0] == ("| method | unsafe merges (%), 0 / 100 % CAV | travel time (s), 0 / 100 % CAV | "
-                        "merge-zone RMS jerk (m/s³), 0 / 100 % CAV |")
-    assert lines[2] == "| `rule-based` | 5.0 / 15.0 | 309.00 / 309.00 | 0.200 / 0.200 |"  # 900 veh/h only
-    assert lines[3] == "| `trust-marl` | 1.0 / 11.0 | 309.00 / 309.00 | 0.200 / 0.200 |"
-    assert lines[5:] == ["- Section 6.2.2, Figure 5 (top row), fewer collisions: paper 2.5 % vs 5.2 %, here "
-                         "1.6 % vs 8.9 %: **supported**.", "", lines[7]]  # only the Figure 5 claims
-    assert "`experiments/paper-short.yaml`" in lines[7]
+    assert lines[0] == "| method (0 / 100 % CAV) | unsafe merges (%) | travel time (s) | merge-zone RMS jerk (m/s³) |"
+    assert lines[2] == "| `rule-based` | 5.0 / 15.0 | 309.0 / 309.0 | 0.200 / 0.200 |"  # 900 veh/h only
+    assert lines[3] == "| `trust-marl` | 1.0 / 11.0 | 309.0 / 309.0 | 0.200 / 0.200 |"
+    assert lines[7:9] == ["| collisions (Section 6.2.2) | 2.5 % vs 5.2 % | 1.6 % vs 8.9 % | **supported** |",
+                          ""]  # only the Figure 5 claims: no recovery row
+    assert "`experiments/paper-short.yaml`" in lines[9]

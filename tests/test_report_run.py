@@ -284,6 +284,7 @@ def test_recovery_shows_words_not_numbers_for_no_drop_and_beyond_horizon(tmp_pat
     assert summary.loc["rule-based", "per_seed"] == "seed 0: > horizon, seed 1: > horizon, seed 2: 900 s"
     assert summary.loc["trust-marl", "per_seed"] == "seed 0: 400 s, seed 1: no drop, seed 2: 420 s"
     assert summary.loc["trust-marl", "recovery_mean_s"] == pytest.approx(410.0)
+    assert summary.loc["trust-marl", ["recovery_min_s", "recovery_max_s"]].tolist() == [400.0, 420.0]  # recovered only
     text = render_markdown(_recovery_section(episodes, CI_LEVEL, tmp_path))
     assert "| rule-based | 70 | 900 | 3 | 900 ± n/a (median 900) | 1 / 2 / 0 |" in text
     verdict = judge_recovery(_claim("recovery"), episodes)

@@ -94,10 +94,11 @@ def _link(folder: Path, name: str) -> str:
 
 
 def provenance(folder: Path) -> str:
-    """One line under each table: the version, the matrix, the command and the full report."""
+    """One line under each table: the version, the matrix, the command and the full report (the date is in
+    source.json)."""
     source = read_source(folder)
     note = f" {source['note']}" if source.get("note") else ""
-    return (f"*{source['code_version']}, {source['date']}, `{source['matrix']}`: `{source['commands'][-1]}`.{note} "
+    return (f"*{source['code_version']}, `{source['matrix']}`: `{source['commands'][-1]}`.{note} "
             f"[Full report]({_link(folder, 'report.md')}).*")
 
 
@@ -139,9 +140,9 @@ def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None
 
 def render_learned_900(root: Path) -> str:
     safe, idm = root / "learned-900", root / "learned-900-idm"
-    # the two game methods (trust-marl against marl-gt is the question); game-theory is in Table 3, marl's and
-    # noncoop-marl's rows are in the full reports, so the README's table stays one screen
-    rows = learned_control_rows(safe, "safe", methods=("human", "rule-based", *LEARNED_WITH_GAME))
+    # the two game methods (trust-marl against marl-gt is the question); rule-based is in Figure 5's table, game-theory
+    # in Table 3, marl's and noncoop-marl's rows are in the full reports, so the README's table stays one screen
+    rows = learned_control_rows(safe, "safe", methods=("human", *LEARNED_WITH_GAME))
     if idm.is_dir():
         idm_rows = learned_control_rows(idm, "idm", methods=IDM_ROWS)
         # each idm row goes right after the safe row of its method and penetration
@@ -283,13 +284,13 @@ def render_where_trust_matters(root: Path) -> str:
     tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, "
              f"{int(words.get(HURTS, 0))} hurt, {int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
-             + " (by chance alone about one in ten reads 'helps' or 'hurts' at 90 %).*")
+             + " (chance alone: about one in ten at 90 %).*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
     if shares:
-        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (type, outcome or "
-                              "plans against the same game typed without trust), by variant.*")
+        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (against the same "
+                              "game typed without trust), by variant.*")
     header = ["variant", *(h for h, _ in ROBUSTNESS_COMPARISONS)]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
@@ -330,17 +331,19 @@ def render_trust_sensitivity(root: Path) -> str:
     return "\n".join(lines) + "\n\n" + provenance(folder)
 
 
-def paper_claim_lines(folder: Path, keys: Sequence[str]) -> list[str]:
-    """The report's verdict on each of the paper's headline numbers in `keys` (paper_vs_measured.csv): what the paper
-    printed, what these runs measured, and the verdict, one line each."""
+def paper_claims_table(folder: Path, keys: Sequence[str]) -> str:
+    """The report's verdict on each of the paper's headline numbers in `keys` (paper_vs_measured.csv): where the paper
+    says it, what it printed, what these runs measured, and the verdict."""
     claims = _csv(folder, "paper_vs_measured.csv", as_text=True).set_index("key")
-    return [f"- {claims.loc[key, 'section']}, {claims.loc[key, 'claim']}: paper {claims.loc[key, 'paper']}, here "
-            f"{claims.loc[key, 'measured']}: **{claims.loc[key, 'verdict']}**." for key in keys if key in claims.index]
+    rows = [[f"{key.replace('_', ' ')} ({claims.loc[key, 'section'].split(',')[0]})", claims.loc[key, "paper"],
+             claims.loc[key, "measured"], f"**{claims.loc[key, 'verdict']}**"] for key in keys if key in claims.index]
+    return _table(["the paper's claim", "paper", "here", "verdict"], rows)
 
 
 FIGURE5_FOLDER = "paper-short"  # the published Figure 5 runs (paper.yaml's cells at a shorter horizon)
 FIGURE5_DENSITY = 900.0  # the density of the paper's Figure 5 claims [veh/h]
 FIGURE5_CLAIMS = ("collisions", "travel_time", "jerk")
+FIGURE5_COLUMNS = tuple((m, label, 1 if d == 2 else d) for m, label, d in PAIRED_COLUMNS)  # four values a cell
 
 
 def render_figure5(root: Path) -> str:
@@ -354,19 +357,20 @@ def render_figure5(root: Path) -> str:
     for method in dict.fromkeys(cells["method"]):
         mine = cells[cells["method"] == method].set_index("penetration")
         rows.append([f"`{method}`", *(" / ".join(_num(mine[f"{m}_mean"].get(p, math.nan), d) for p in penetrations)
-                                      for m, _, d in PAIRED_COLUMNS)])
+                                      for m, _, d in FIGURE5_COLUMNS)])
     at = " / ".join(f"{p:g}" for p in penetrations)
-    header = ["method", *(f"{label}, {at} % CAV" for _, label, _ in PAIRED_COLUMNS)]
-    return "\n\n".join([_table(header, rows), "\n".join(paper_claim_lines(folder, FIGURE5_CLAIMS)), provenance(folder)])
+    header = [f"method ({at} % CAV)", *(label for _, label, _ in FIGURE5_COLUMNS)]
+    return "\n\n".join([_table(header, rows), paper_claims_table(folder, FIGURE5_CLAIMS), provenance(folder)])
 
 
 def _recovery_cell(r: pd.Series) -> str:
-    """One method and demand of Table 4: the mean ± CI over the seeds that recovered and how many did, then the
-    runs that never fell below 90 % ("no drop") and those still below at the horizon, never folded into a number."""
+    """One method and demand of Table 4: the median and range over the seeds that recovered and how many did (the
+    paper's claim is judged on medians; a mean's CI over a few seeds says little), then the runs that never fell below
+    90 % ("no drop") and those still below at the horizon, never folded into a number."""
     parts = []
     if r["n_recovered"]:
-        parts.append(f"{_num(r['recovery_mean_s'], 0)} ± {_num(r['recovery_ci_half_width'], 0)} s "
-                     f"({int(r['n_recovered'])} of {int(r['n_seeds'])})")
+        parts.append(f"{_num(r['recovery_median_s'], 0)} s ({_num(r['recovery_min_s'], 0)}-"
+                     f"{_num(r['recovery_max_s'], 0)}; {int(r['n_recovered'])} of {int(r['n_seeds'])})")
     if r["n_beyond_horizon"]:
         parts.append(f"{int(r['n_beyond_horizon'])} > horizon")
     if r["n_no_drop"]:
@@ -383,12 +387,14 @@ def render_table4(root: Path) -> str:
     rows = [[f"`{method}`", *(cells.get((method, d), "n/a") for d in densities)]
             for method in dict.fromkeys(data["method"])]
     header = ["method", *(f"{d:,.0f} veh/h" for d in densities)]
-    return "\n\n".join([_table(header, rows), *paper_claim_lines(folder, ("recovery",)), provenance(folder)])
+    return "\n\n".join([_table(header, rows), paper_claims_table(folder, ("recovery",)), provenance(folder)])
 
 
 RENDERERS: dict[str, Callable[[Path], str]] = {
+    "figure5": render_figure5,
     "learned-900": render_learned_900,
     "table3": render_table3,
+    "table4": render_table4,
     "learned-2400": render_learned_2400,
     "figure4": render_figure4,
     "where-trust-matters": render_where_trust_matters,

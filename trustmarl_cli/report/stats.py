@@ -376,10 +376,10 @@ def recovery_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.Data
     penetration schedule) and `recovery_time_s`
     (NaN unless recovered). Empty when the columns are absent or every status is null. `per_seed`
     lists each seed's value, "> horizon" and "no drop" as words, never as numbers; the mean and
-    CI are over recovered seeds only, so they are given with the counts of the others.
+    CI, median and range are over recovered seeds only, so they are given with the counts of the others.
     """
     columns = [*CELL_KEYS, "n_seeds", "n_recovered", "n_no_drop", "n_beyond_horizon", "recovery_mean_s",
-               "recovery_ci_half_width", "recovery_median_s", "per_seed"]
+               "recovery_ci_half_width", "recovery_median_s", "recovery_min_s", "recovery_max_s", "per_seed"]
     if RECOVERY_STATUS not in episodes.columns or RECOVERY_TIME not in episodes.columns:
         return pd.DataFrame(columns=columns)
     # "" marks a job without a penetration schedule (metrics/recovery.py): no measurement at all.
@@ -398,6 +398,8 @@ def recovery_summary(episodes: pd.DataFrame, level: float = CI_LEVEL) -> pd.Data
             "recovery_mean_s": float(times.mean()) if len(times) else math.nan,
             "recovery_ci_half_width": ci_half_width(times, level),
             "recovery_median_s": float(times.median()) if len(times) else math.nan,
+            "recovery_min_s": float(times.min()) if len(times) else math.nan,
+            "recovery_max_s": float(times.max()) if len(times) else math.nan,
             "per_seed": ", ".join(f"seed {s}: {v}" for s, v in zip(group["seed"], shown, strict=True)),
         })
     return pd.DataFrame(rows, columns=columns)
