@@ -39,7 +39,8 @@ SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
 LEARNED = ("trust-marl", "marl-gt", "marl", "noncoop-marl")  # the learned methods, in the tables' order
 LEARNED_WITH_GAME = ("trust-marl", "marl-gt")
-IDM_ROWS = ("trust-marl",)  # the methods shown under the idm bound too: safe against idm is the bound's question
+IDM_ROWS = ("trust-marl",)  # the methods shown under the idm bound too (and alone at 2,400 veh/h): safe against idm
+# is the bound's question
 BASELINES = ("human", "rule-based", "game-theory")
 METHOD_ORDER = {m: i for i, m in enumerate((*BASELINES, "trust-sensitive-hv", *LEARNED))}
 
@@ -303,16 +304,14 @@ def _table2_trust() -> tuple[float, float]:
     return default.alpha_hat, default.tau
 
 
-SENSITIVITY_POINTS = 9  # experiments/trust-sensitivity.yaml: α̂ × τ over 3 × 3 values
-
-
 def render_trust_sensitivity(root: Path) -> str:
     """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (Table 2's point
-    in brackets; the number of points where it is not the full 3 × 3), and how far travel time and jerk move at most
+    in brackets; the number of points where it is not the full α̂ × τ grid), and how far travel time and jerk move at most
     over any scenario's sweep."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
     alpha_hat, tau = _table2_trust()
+    full_grid = cells["alpha_hat"].nunique() * cells["tau"].nunique()
     lines = []
     for method, mine in cells.groupby("method", sort=True):
         ranges, spread = [], {}
@@ -320,7 +319,7 @@ def render_trust_sensitivity(root: Path) -> str:
             centre = group[(group["alpha_hat"] == alpha_hat) & (group["tau"] == tau)]
             values = group["collision_rate_pct_mean"]
             at = _num(float(centre["collision_rate_pct_mean"].iloc[0]), 1) if len(centre) else "n/a"
-            points = "" if len(group) == SENSITIVITY_POINTS else f", {len(group)} points"
+            points = "" if len(group) == full_grid else f", {len(group)} points"
             ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` ({at} at the centre{points})")
             for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
                 span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
