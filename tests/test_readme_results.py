@@ -81,6 +81,21 @@ def test_the_learned_table_renders_means_paired_differences_and_authority(tmp_pa
     assert "9.9.9, `experiments/learned-900.yaml`" in text and "(docs/results/learned-900/report.md)" in text
 
 
+def test_a_table_of_both_bounds_names_both_matrices_commands_and_reports_in_one_line(tmp_path):
+    safe = _published(tmp_path / "learned-900")
+    assert readme.provenance_of_bounds(safe, tmp_path / "learned-900-idm") == readme.provenance(safe)  # idm unpublished
+    idm = _published(tmp_path / "learned-900-idm", version="9.9.8")
+    source = json.loads((idm / "source.json").read_text())
+    source.update(matrix="experiments/learned-900-idm.yaml", note="`human`: learned-900's runs.",
+                  commands=["trustmarl report results/learned-900-idm+human --paired-against human"])
+    (idm / "source.json").write_text(json.dumps(source))
+    line = readme.provenance_of_bounds(safe, idm)
+    assert line.count("\n") == 0 and line.startswith("*9.9.9 and 9.9.8, `experiments/learned-900.yaml`: ")
+    assert ("; `idm`: `experiments/learned-900-idm.yaml`: `trustmarl report results/learned-900-idm+human "
+            "--paired-against human`. `human`: learned-900's runs.") in line
+    assert line.endswith("[safe](docs/results/learned-900/report.md), [idm](docs/results/learned-900-idm/report.md).*")
+
+
 def test_rewrite_fills_only_the_marked_blocks_and_refuses_an_unknown_one(tmp_path):
     _published(tmp_path / "learned-900")
     text = "intro\n<!-- results:learned-900 -->\nold\n<!-- /results -->\noutro\n"
@@ -98,7 +113,7 @@ def _source(folder: Path, matrix: str) -> None:
         "commands": [f"trustmarl run {matrix}", f"trustmarl report results/{folder.name}"]}))
 
 
-def test_the_robustness_table_names_per_variant_only_the_differences_whose_ci_excludes_zero(tmp_path):
+def test_the_robustness_summary_lists_only_the_differences_whose_ci_excludes_zero(tmp_path):
     folder = tmp_path / "robustness"
     folder.mkdir()
     rows = []
@@ -117,16 +132,18 @@ def test_the_robustness_table_names_per_variant_only_the_differences_whose_ci_ex
                   (("default-mix", 0.126), ("deceptive-0.3", 0.093))]).to_csv(folder / "trust_changed_games.csv",
                                                                                index=False)
     _source(folder, "experiments/robustness.yaml")
-    lines = readme.render_where_trust_matters(tmp_path).splitlines()
-    assert lines[0].startswith("| variant | `trust-marl` − `marl-gt` | `trust-sensitive-hv` − `game-theory` |")
-    assert lines[2] == ("| `default-mix` | travel time **−0.40 ± 0.30 s** (helps) | no difference | n/a | n/a |")
-    assert lines[3] == ("| `deceptive-0.3` | travel time **+0.90 ± 0.30 s** (hurts) | n/a | n/a | "
-                        "conflicts **−2.0 ± 1.5 points** (helps) |")
-    assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in lines[5]
-    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in lines[5]
+    parts = readme.render_where_trust_matters(tmp_path).split("\n\n")
+    assert parts[0].startswith("`trust-marl` − `marl-gt`; `trust-sensitive-hv` − `game-theory`;")
+    assert "of 10 paired differences (5 seed pairs each) 2 help, 1 hurt, 7 no difference" in parts[0]
+    # only the (variant, comparison) cells with a reached verdict, in the matrix's order; the rest are no difference
+    assert parts[1].splitlines() == [
+        "- `default-mix`, `trust-marl` − `marl-gt`: travel time **−0.40 ± 0.30 s** (helps)",
+        "- `deceptive-0.3`, `trust-marl` − `marl-gt`: travel time **+0.90 ± 0.30 s** (hurts)",
+        "- `deceptive-0.3`, trained against deception − `trust-marl`: conflicts **−2.0 ± 1.5 points** (helps)"]
+    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in parts[2]
 
 
-def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep_and_table_2s_point(tmp_path):
+def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep(tmp_path):
     folder = tmp_path / "trust-sensitivity"
     folder.mkdir()
     rows = [{"base": "default-mix", "method": "trust-marl", "penetration": 70.0, "density": 900.0,
@@ -138,9 +155,9 @@ def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep_and_table_
     pd.DataFrame(rows + partial).to_csv(folder / "sensitivity.csv", index=False)
     _source(folder, "experiments/trust-sensitivity.yaml")
     lines = readme.render_trust_sensitivity(tmp_path).splitlines()
-    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % on `default-mix` (6.0 at the centre); travel time "
-                        "within 0.80 s, merge-zone jerk within 0.800 m/s³.")
-    assert lines[1].startswith("- `trust-sensitive-hv`: conflicts 5.6-6.0 % on `default-mix` (6.0 at the centre, 4 points)")
+    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % (`default-mix`); travel time moves ≤ 0.80 s, "
+                        "merge-zone jerk ≤ 0.800 m/s³.")
+    assert lines[1].startswith("- `trust-sensitive-hv`: conflicts 5.6-6.0 % (`default-mix`, 4 points)")
 
 
 def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_the_mean(tmp_path):

@@ -103,6 +103,19 @@ def provenance(folder: Path) -> str:
             f"[Full report]({_link(folder, 'report.md')}).*")
 
 
+def provenance_of_bounds(safe: Path, idm: Path) -> str:
+    """One line under a table whose rows come from a `safe`-bound folder and, where published, its `idm` twin."""
+    if not idm.is_dir():
+        return provenance(safe)
+    first, second = read_source(safe), read_source(idm)
+    note = f" {second['note']}" if second.get("note") else ""
+    version = (first["code_version"] if first["code_version"] == second["code_version"]
+               else f"{first['code_version']} and {second['code_version']}")
+    return (f"*{version}, `{first['matrix']}`: `{first['commands'][-1]}`; `idm`: `{second['matrix']}`: "
+            f"`{second['commands'][-1]}`.{note} Full reports: [safe]({_link(safe, 'report.md')}), "
+            f"[idm]({_link(idm, 'report.md')}).*")
+
+
 # --- the tables ----------------------------------------------------------------------------------------------
 
 PAIRED_COLUMNS = (  # (metric, header, digits) of the learned-control table
@@ -153,8 +166,7 @@ def render_learned_900(root: Path) -> str:
             placed += [r for r in idm_rows if r[0] == row[0] and r[2] == row[2] and row[1] == "safe"]
         rows = placed
     header = ["method", "bound", "CAV", *(h for _, h, _ in PAIRED_COLUMNS), "`bound_share`", "`shield_share`"]
-    notes = [provenance(safe)] + ([provenance(idm)] if idm.is_dir() else [])
-    return "\n\n".join([_table(header, rows), *notes])
+    return "\n\n".join([_table(header, rows), provenance_of_bounds(safe, idm)])
 
 
 TABLE3_ORDER = ("trust-marl", "marl-gt", "marl", "game-theory")  # the paper's Table 3 rows, top to bottom
@@ -180,7 +192,7 @@ CAPACITY_COLUMNS = (("mean_travel_time_s", "travel time (s)", 1), ("mainline_thr
 
 def render_learned_2400(root: Path) -> str:
     folders = [(root / "learned-2400", "safe"), (root / "learned-2400-idm", "idm")]
-    rows, notes = [], []
+    rows = []
     for folder, bound in folders:
         if not folder.is_dir():
             continue
@@ -201,9 +213,8 @@ def render_learned_2400(root: Path) -> str:
                          *(f"{_num(by_metric.loc[m, 'method_mean'], d)} ({_diff(by_metric.loc[m], d)})"
                            for m, _, d in CAPACITY_COLUMNS),
                          str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
-        notes.append(provenance(folder))
     header = ["method", "bound", *(h for _, h, _ in CAPACITY_COLUMNS), "collisions", "teleports"]
-    return "\n\n".join([_table(header, rows), *notes])
+    return "\n\n".join([_table(header, rows), provenance_of_bounds(*(folder for folder, _ in folders))])
 
 
 def render_figure4(root: Path) -> str:
@@ -259,9 +270,9 @@ def _matrix_order(folder: Path, variants: pd.Series) -> list[str]:
 
 
 def render_where_trust_matters(root: Path) -> str:
-    """Issue 29's robustness study, one row per variant: for each comparison the metrics whose 90 % CI excludes
-    zero, or 'no difference' (where_trust_matters.csv; the deception-trained policy from paired_vs_trust_marl.csv),
-    and a tally of every paired difference."""
+    """Issue 29's robustness study in a few lines: a tally of every paired difference, then each (variant,
+    comparison) with a metric whose 90 % CI excludes zero (where_trust_matters.csv; the deception-trained policy from
+    paired_vs_trust_marl.csv). The full table per variant is in the report."""
     folder = root / "robustness"
     metrics = [m for m, *_ in WHERE_TRUST_COLUMNS]
     diffs = _csv(folder, "where_trust_matters.csv")
@@ -269,63 +280,53 @@ def render_where_trust_matters(root: Path) -> str:
     vs_plain = _csv(folder, "paired_vs_trust_marl.csv")
     vs_plain = vs_plain[(vs_plain["method"] == DECEPTION_ALIAS) & vs_plain["metric"].isin(metrics)]
     vs_plain = vs_plain.assign(variant=lambda f: f["variant"].fillna(""))
-    rows, shown = [], []
-    for variant in _matrix_order(folder, diffs["variant"]):
-        cells = []
-        for _, comparison in ROBUSTNESS_COMPARISONS:
+    variants = _matrix_order(folder, diffs["variant"])
+    reached, shown = [], []
+    for variant in variants:
+        for header, comparison in ROBUSTNESS_COMPARISONS:
             mine = (vs_plain[vs_plain["variant"] == variant] if comparison is None
                     else diffs[(diffs["variant"] == variant) & (diffs["comparison"] == comparison)])
             shown.append(mine)
-            cells.append(_reached(mine))
-        rows.append([f"`{variant}`" if variant else "(none)", *cells])
+            cell = _reached(mine)
+            if cell not in ("n/a", "no difference"):
+                reached.append(f"- {f'`{variant}`' if variant else '(no variant)'}, {header}: {cell}")
     everything = pd.concat(shown, ignore_index=True)
     words = pd.Series([verdict(m, h) for m, h in zip(everything["mean_diff"], everything["ci_half_width"],
                                                      strict=True)], dtype=object).value_counts()
     pairs = int(everything["n_pairs"].max()) if len(everything) else 0
-    tally = (f"*{len(everything)} paired differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, "
-             f"{int(words.get(HURTS, 0))} hurt, {int(words.get(NO_DIFFERENCE, 0))} no difference"
+    tally = (f"{'; '.join(header for header, _ in ROBUSTNESS_COMPARISONS)}, on "
+             f"{', '.join(f'`{v}`' for v in variants if v) or 'no variant'}: of {len(everything)} paired differences "
+             f"({pairs} seed pairs each) {int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
+             f"{int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
-             + " (chance alone: about one in ten at 90 %).*")
+             + " (chance alone: about one in ten at 90 %). Where the CI excludes zero:")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
-    if shares:
-        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (against the same "
-                              "game typed without trust), by variant.*")
-    header = ["variant", *(h for h, _ in ROBUSTNESS_COMPARISONS)]
-    return "\n\n".join([_table(header, rows), tally, provenance(folder)])
-
-
-def _table2_trust() -> tuple[float, float]:
-    """Table 2's (α̂, τ), the defaults of `TrustSpec` and the trust-sensitivity sweep's centre."""
-    from trustmarl_cli.spec.models import TrustSpec
-
-    default = TrustSpec()
-    return default.alpha_hat, default.tau
+    games = (f"*Trust changed {' and '.join(shares)} of the trust-typed games (against the same game typed without "
+             "trust), by variant.*") if shares else ""
+    return "\n\n".join(part for part in (tally, "\n".join(reached) or "- none", games, provenance(folder)) if part)
 
 
 def render_trust_sensitivity(root: Path) -> str:
-    """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (Table 2's point
-    in brackets; the number of points where it is not the full α̂ × τ grid), and how far travel time and jerk move at most
-    over any scenario's sweep."""
+    """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (with the number of
+    points where it is not the full α̂ × τ grid), and how far travel time and jerk move at most over any scenario's
+    sweep. Table 2's point is the sweep's centre; its values are in the full report."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
-    alpha_hat, tau = _table2_trust()
     full_grid = cells["alpha_hat"].nunique() * cells["tau"].nunique()
     lines = []
     for method, mine in cells.groupby("method", sort=True):
         ranges, spread = [], {}
         for base, group in mine.groupby("base", sort=True):
-            centre = group[(group["alpha_hat"] == alpha_hat) & (group["tau"] == tau)]
             values = group["collision_rate_pct_mean"]
-            at = _num(float(centre["collision_rate_pct_mean"].iloc[0]), 1) if len(centre) else "n/a"
             points = "" if len(group) == full_grid else f", {len(group)} points"
-            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % on `{base}` ({at} at the centre{points})")
+            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % (`{base}`{points})")
             for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
                 span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
                 spread[metric] = max(spread.get(metric, 0.0), span)
-        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time within "
-                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk within "
+        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time moves ≤ "
+                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk ≤ "
                      f"{_num(spread['mean_merge_zone_rms_jerk_mps3'], 3)} m/s³.")
     return "\n".join(lines) + "\n\n" + provenance(folder)
 
