@@ -113,7 +113,7 @@ def _source(folder: Path, matrix: str) -> None:
         "commands": [f"trustmarl run {matrix}", f"trustmarl report results/{folder.name}"]}))
 
 
-def test_the_robustness_summary_lists_only_the_differences_whose_ci_excludes_zero(tmp_path):
+def test_the_robustness_table_gives_per_comparison_where_it_helps_hurts_or_makes_no_difference(tmp_path):
     folder = tmp_path / "robustness"
     folder.mkdir()
     rows = []
@@ -133,14 +133,17 @@ def test_the_robustness_summary_lists_only_the_differences_whose_ci_excludes_zer
                                                                                index=False)
     _source(folder, "experiments/robustness.yaml")
     parts = readme.render_where_trust_matters(tmp_path).split("\n\n")
-    assert parts[0].startswith("`trust-marl` − `marl-gt`; `trust-sensitive-hv` − `game-theory`;")
-    assert "of 10 paired differences (5 seed pairs each) 2 help, 1 hurt, 7 no difference" in parts[0]
-    # only the (variant, comparison) cells with a reached verdict, in the matrix's order; the rest are no difference
-    assert parts[1].splitlines() == [
-        "- `default-mix`, `trust-marl` − `marl-gt`: travel time **−0.40 ± 0.30 s** (helps)",
-        "- `deceptive-0.3`, `trust-marl` − `marl-gt`: travel time **+0.90 ± 0.30 s** (hurts)",
-        "- `deceptive-0.3`, trained against deception − `trust-marl`: conflicts **−2.0 ± 1.5 points** (helps)"]
-    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in parts[2]
+    lines = parts[0].splitlines()
+    assert lines[0] == "| comparison | helps | hurts | no difference |"
+    # per comparison only the (variant, metric) differences whose CI excludes zero, in the matrix's variant order
+    assert lines[2] == "| `trust-marl` − `marl-gt` | `default-mix`: travel time **−0.40 ± 0.30 s** | " \
+                       "`deceptive-0.3`: travel time **+0.90 ± 0.30 s** | 4 of 6 |"
+    assert lines[3] == "| `trust-sensitive-hv` − `game-theory` | nowhere | nowhere | 3 of 3 |"
+    assert lines[4] == "| asymmetric − Eq 17 (`trust-marl`) | nowhere | nowhere | n/a |"
+    assert lines[5] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts **−2.0 ± 1.5 points** | " \
+                       "nowhere | 0 of 1 |"
+    assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
+    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in parts[1]
 
 
 def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep(tmp_path):

@@ -241,22 +241,18 @@ ROBUSTNESS_COMPARISONS = (  # (README header, where_trust_matters.csv's comparis
 DECEPTION_ALIAS = "trust-marl-deception"
 
 
-def _reached(rows: pd.DataFrame) -> str:
-    """The metrics of one comparison whose verdict is reached, as 'travel time −0.24 ± 0.18 s (helps)'; 'no
-    difference' when none is; 'n/a' without rows."""
-    if rows.empty:
-        return "n/a"
+def _reached(rows: pd.DataFrame, word: str) -> list[str]:
+    """The metrics of one comparison on one variant whose verdict is `word` (helps or hurts), as 'travel time
+    **+0.57 ± 0.50 s**'."""
     by_metric = rows.set_index("metric")
     parts = []
     for metric, name, digits, unit in WHERE_TRUST_COLUMNS:
         if metric not in by_metric.index:
             continue
         r = by_metric.loc[metric]
-        word = verdict(r["mean_diff"], r["ci_half_width"])
-        if word in (HELPS, HURTS):
-            parts.append(f"{name} **{_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}** "
-                         f"({word})")
-    return "; ".join(parts) or "no difference"
+        if verdict(r["mean_diff"], r["ci_half_width"]) == word:
+            parts.append(f"{name} **{_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}**")
+    return parts
 
 
 def _matrix_order(folder: Path, variants: pd.Series) -> list[str]:
@@ -270,9 +266,10 @@ def _matrix_order(folder: Path, variants: pd.Series) -> list[str]:
 
 
 def render_where_trust_matters(root: Path) -> str:
-    """Issue 29's robustness study in a few lines: a tally of every paired difference, then each (variant,
-    comparison) with a metric whose 90 % CI excludes zero (where_trust_matters.csv; the deception-trained policy from
-    paired_vs_trust_marl.csv). The full table per variant is in the report."""
+    """Issue 29's robustness study, one row per comparison: on which variants and metrics it helps or hurts (its
+    paired 90 % CI excludes zero) and how many of its differences are no difference (where_trust_matters.csv; the
+    deception-trained policy from paired_vs_trust_marl.csv), then a tally of every paired difference. The table per
+    variant is in the full report."""
     folder = root / "robustness"
     metrics = [m for m, *_ in WHERE_TRUST_COLUMNS]
     diffs = _csv(folder, "where_trust_matters.csv")
@@ -281,31 +278,35 @@ def render_where_trust_matters(root: Path) -> str:
     vs_plain = vs_plain[(vs_plain["method"] == DECEPTION_ALIAS) & vs_plain["metric"].isin(metrics)]
     vs_plain = vs_plain.assign(variant=lambda f: f["variant"].fillna(""))
     variants = _matrix_order(folder, diffs["variant"])
-    reached, shown = [], []
-    for variant in variants:
-        for header, comparison in ROBUSTNESS_COMPARISONS:
-            mine = (vs_plain[vs_plain["variant"] == variant] if comparison is None
-                    else diffs[(diffs["variant"] == variant) & (diffs["comparison"] == comparison)])
-            shown.append(mine)
-            cell = _reached(mine)
-            if cell not in ("n/a", "no difference"):
-                reached.append(f"- {f'`{variant}`' if variant else '(no variant)'}, {header}: {cell}")
+    rows, shown = [], []
+    for header, comparison in ROBUSTNESS_COMPARISONS:
+        mine = vs_plain if comparison is None else diffs[diffs["comparison"] == comparison]
+        shown.append(mine)
+        cells = []
+        for word in (HELPS, HURTS):
+            where = [f"`{v or '(none)'}`: {', '.join(found)}" for v in variants
+                     if (found := _reached(mine[mine["variant"] == v], word))]
+            cells.append("; ".join(where) or "nowhere")
+        neutral = sum(verdict(m, h) == NO_DIFFERENCE for m, h in zip(mine["mean_diff"], mine["ci_half_width"],
+                                                                     strict=True))
+        rows.append([header, *cells, f"{neutral} of {len(mine)}" if len(mine) else "n/a"])
     everything = pd.concat(shown, ignore_index=True)
     words = pd.Series([verdict(m, h) for m, h in zip(everything["mean_diff"], everything["ci_half_width"],
                                                      strict=True)], dtype=object).value_counts()
     pairs = int(everything["n_pairs"].max()) if len(everything) else 0
-    tally = (f"{'; '.join(header for header, _ in ROBUSTNESS_COMPARISONS)}, on "
-             f"{', '.join(f'`{v}`' for v in variants if v) or 'no variant'}: of {len(everything)} paired differences "
-             f"({pairs} seed pairs each) {int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
+    tally = (f"*Variants {', '.join(f'`{v}`' for v in variants if v) or '(none)'}; {len(everything)} paired "
+             f"differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
              f"{int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
-             + " (chance alone: about one in ten at 90 %). Where the CI excludes zero:")
+             + " (chance alone: about one in ten at 90 %).*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
-    games = (f"*Trust changed {' and '.join(shares)} of the trust-typed games (against the same game typed without "
-             "trust), by variant.*") if shares else ""
-    return "\n\n".join(part for part in (tally, "\n".join(reached) or "- none", games, provenance(folder)) if part)
+    if shares:
+        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (against the same "
+                              "game typed without trust), by variant.*")
+    header = ["comparison", HELPS, HURTS, NO_DIFFERENCE]
+    return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
 
 def render_trust_sensitivity(root: Path) -> str:
