@@ -3,13 +3,16 @@
 # runs the shipped trust-marl policy (policies/trust-marl/policy.pt, its method's default) until
 # policies/trust-marl-deception/ is shipped: CI tests the plumbing, not that policy.
 name: robustness-ci
-methods: [human, game-theory, trust-sensitive-hv, marl-gt, trust-marl, trust-marl-robust, trust-marl-deception]
+methods: [human, game-theory, trust-sensitive-hv, marl-gt, trust-marl, trust-marl-robust, trust-marl-deception,
+          trust-sensitive-hv-fleet, trust-marl-fleet]
 penetrations: [50]
 densities: [1200]
 seeds: [0]
 aliases:
   trust-marl-robust: {method: trust-marl, scenario: {trust: {update: asymmetric}}}
   trust-marl-deception: {method: trust-marl}
+  trust-sensitive-hv-fleet: {method: trust-sensitive-hv, scenario: {trust: {sharing: fleet}}}
+  trust-marl-fleet: {method: trust-marl, scenario: {trust: {sharing: fleet}}}
 scenario:
   geometry: {mainline_length_m: 1500, merge_position_m: 600, ramp_length_m: 300}
   warmup_s: 60

@@ -2,14 +2,17 @@
 # 1,200 veh/h, paper geometry, 400 s + 15 min, 5 seeds. Every variant pairs trust-marl with marl-gt and
 # trust-sensitive-hv with game-theory on the same seeds; two more trust-marl rows (method aliases,
 # docs/decisions/adversarial_trust.md) run the plain policy under the asymmetric trust update
-# (docs/decisions/robust_trust.md) and the policy trained against deception (experiments/train/deception.yaml).
+# (docs/decisions/robust_trust.md) and the policy trained against deception (experiments/train/deception.yaml);
+# two more run trust-sensitive-hv and the plain trust-marl policy with every CAV's judgements pooled
+# over V2V (`trust.sharing: fleet`, docs/decisions/trust_sharing.md).
 #   trustmarl train experiments/train/deception.yaml --jobs 1     # first: policies/trust-marl-deception/
 #   trustmarl run experiments/robustness.yaml --jobs 2
 #   trustmarl report results/robustness --paired-against marl-gt
 # No parameter here is set from these runs' metrics: the mixes and the geometry are the issue's, the noise's
 # size is docs/decisions/stochastic_humans.md's.
 name: robustness
-methods: [human, game-theory, trust-sensitive-hv, marl-gt, trust-marl, trust-marl-robust, trust-marl-deception]
+methods: [human, game-theory, trust-sensitive-hv, marl-gt, trust-marl, trust-marl-robust, trust-marl-deception,
+          trust-sensitive-hv-fleet, trust-marl-fleet]
 penetrations: [50]
 densities: [1200]
 seeds: [0, 1, 2, 3, 4]
@@ -19,6 +22,12 @@ aliases:
     scenario: {trust: {update: asymmetric}}
   trust-marl-deception:              # trust-marl trained against deception (its checkpoint below)
     method: trust-marl
+  trust-sensitive-hv-fleet:          # trust-sensitive-hv, each CAV's judgements pooled over V2V (one T_j per vehicle)
+    method: trust-sensitive-hv
+    scenario: {trust: {sharing: fleet}}
+  trust-marl-fleet:                  # the shipped trust-marl policy under fleet-shared trust (not retrained for it)
+    method: trust-marl
+    scenario: {trust: {sharing: fleet}}
 policies:
   trust-marl-deception: policies/trust-marl-deception/trust-marl/policy.pt
 scenario:

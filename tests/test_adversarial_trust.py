@@ -318,9 +318,10 @@ def test_the_experiment_matrices_compare_the_plain_and_the_deception_trained_pol
     full = load_matrix(ROOT / "experiments" / "robustness.yaml")
     assert full.policies == {"trust-marl-deception": "policies/trust-marl-deception/trust-marl/policy.pt"}
     jobs = expand_matrix(full, "v", known_methods=available_methods())
-    assert len(jobs) == 5 * 7 * 5
+    assert len(jobs) == 5 * 9 * 5
     assert {job.variant for job in jobs} == {"default-mix", "aggressive-heavy", "deceptive-0.3", "accel-lane-150",
                                              "stochastic-humans"}
     for job in jobs:
         assert job.scenario.geometry.mainline_length_m == 10_000 and (job.penetration, job.density) == (50, 1200)
         assert job.scenario.trust.update == ("asymmetric" if job.method == "trust-marl-robust" else "ewma")
+        assert job.scenario.trust.sharing == ("fleet" if job.method.endswith("-fleet") else "pairwise")

@@ -139,14 +139,15 @@ def test_the_robustness_table_gives_per_comparison_where_it_helps_hurts_or_makes
     assert lines[2] == "| `trust-marl` − `marl-gt` | `default-mix`: travel time **−0.40 ± 0.30 s** | " \
                        "`deceptive-0.3`: travel time **+0.90 ± 0.30 s** | 4 of 6 |"
     assert lines[3] == "| `trust-sensitive-hv` − `game-theory` | nowhere | nowhere | 3 of 3 |"
-    assert lines[4] == "| asymmetric − Eq 17 (`trust-marl`) | nowhere | nowhere | n/a |"
-    assert lines[5] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts **−2.0 ± 1.5 points** | " \
+    # the asymmetric update did not run here: no row
+    assert lines[4] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts **−2.0 ± 1.5 points** | " \
                        "nowhere | 0 of 1 |"
+    assert len(lines) == 5
     assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
     assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in parts[1]
 
 
-def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep(tmp_path):
+def test_the_sensitivity_sentence_gives_each_methods_widest_span_over_the_sweep(tmp_path):
     folder = tmp_path / "trust-sensitivity"
     folder.mkdir()
     rows = [{"base": "default-mix", "method": "trust-marl", "penetration": 70.0, "density": 900.0,
@@ -158,9 +159,11 @@ def test_the_sensitivity_lines_give_each_methods_range_over_the_sweep(tmp_path):
     pd.DataFrame(rows + partial).to_csv(folder / "sensitivity.csv", index=False)
     _source(folder, "experiments/trust-sensitivity.yaml")
     lines = readme.render_trust_sensitivity(tmp_path).splitlines()
-    assert lines[0] == ("- `trust-marl`: conflicts 5.6-6.4 % (`default-mix`); travel time moves ≤ 0.80 s, "
-                        "merge-zone jerk ≤ 0.800 m/s³.")
-    assert lines[1].startswith("- `trust-sensitive-hv`: conflicts 5.6-6.0 % (`default-mix`, 4 points)")
+    # conflicts 5.0 + α̂ + τ: a span of 0.8 points on the full grid, 0.4 on the partial one; the other metrics alike
+    assert lines[0] == ("On `default-mix`, conflicts span at most 0.8 points (`trust-marl`) and 0.4 points "
+                        "(`trust-sensitive-hv`) over the sweep, travel time 0.80 s and merge-zone jerk 0.800 m/s³ "
+                        "(`trust-sensitive-hv` on `default-mix`: 4 of 9 points).")
+    assert "`experiments/trust-sensitivity.yaml`" in lines[2]
 
 
 def test_the_recovery_table_counts_no_drop_and_beyond_horizon_runs_apart_from_the_mean(tmp_path):

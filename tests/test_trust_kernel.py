@@ -1,6 +1,6 @@
 """The fused trust kernels equal their per-equation references, bit for bit: the four roles' δ (Eq 18), the
-Eq 17 update (and the asymmetric one) and the rewards of Eqs 7-13 on random states, and every table of four
-short SUMO episodes (one under the asymmetric update)."""
+Eq 17 update (and the asymmetric one, and the fleet's pooled one) and the rewards of Eqs 7-13 on random states,
+and every table of five short SUMO episodes (one under the asymmetric update, one with fleet-shared trust)."""
 
 import copy
 
@@ -14,14 +14,15 @@ from test_human_kernel import road_states
 
 from trustmarl_cli.episode import stepper, trust_observer
 from trustmarl_cli.episode.loop import run_episode
-from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
-from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep, role_evidence, update_by_role
+from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order, update_pooled
+from trustmarl_cli.episode.trust_roles import (ROLES, Intents, PreviousStep, role_evidence, update_by_role,
+                                               update_one_by_one)
 from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic.human_driver import human_decisions
 from trustmarl_cli.trust.params import TrustParams
 from trustmarl_cli.trust.rewards import step_rewards
 from trustmarl_cli.trust.rewards_kernel import step_rewards_fused
-from trustmarl_cli.trust.update import PairMemory, TrustView
+from trustmarl_cli.trust.update import PairMemory, TrustView, repeat_index
 
 EVIDENCE = (
     TrustEvidenceSpec(),
@@ -152,6 +153,52 @@ def test_fused_update_equals_the_reference(update):
     event(f"a pair in two roles: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
 
 
+def test_repeat_index_counts_earlier_listings_of_the_same_pair():
+    ri, rj = np.array([0, 0, 1, 0, 0, 1]), np.array([5, 6, 5, 5, 5, 5])
+    assert repeat_index(ri, rj).tolist() == [0, 0, 0, 1, 2, 1]
+    assert repeat_index(np.zeros(0), np.zeros(0)).size == 0
+
+
+@st.composite
+def pooled_updates(draw):
+    """A memory and judgements whose trusters are a few rows (the fleet's one, or several), pairs repeating."""
+    memory, ri, rj, role, delta, params = draw(updates())
+    trusters = draw(st.lists(st.integers(0, 2), min_size=ri.size, max_size=ri.size))
+    order = draw(st.permutations(range(ri.size)))  # listing order is not role order
+    return memory, np.array(trusters, dtype=np.int64)[order], rj[order], role[order], delta[order], params
+
+
+@settings(max_examples=300, deadline=None)
+@given(pooled_updates())
+def test_the_pooled_update_equals_one_update_per_judgement_in_role_then_listing_order(update):
+    memory, *rest = update
+    pooled_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
+    got, want = update_pooled(pooled_memory, *rest), update_one_by_one(reference_memory, *rest)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    everyone = np.arange(max(pooled_memory.capacity, reference_memory.capacity) + 1)
+    i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
+    assert np.array_equal(pooled_memory.lookup(i, j), reference_memory.lookup(i, j))
+    ri, rj = rest[0], rest[1]
+    event(f"a pair judged twice: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
+
+
+def test_two_judgements_of_one_vehicle_by_the_fleet_both_count():
+    memory, params = PairMemory(4, initial_trust=0.5), TrustParams(alpha_hat=0.6)
+    got = update_pooled(memory, np.array([0, 0]), np.array([3, 3]), np.array([2, 0]), np.array([1.0, 0.0]), params)
+    # role 0 (target_follower) first, then role 2: 0.5 -> 0.2 -> 0.68
+    assert np.allclose(got, [0.68, 0.2]) and np.isclose(memory.lookup([0], [3])[0], 0.68)
+
+
+def test_a_fleet_view_reads_every_trusters_trust_from_the_fleets_row():
+    memory = PairMemory(4, initial_trust=0.5)
+    memory.write([0, 2], [3, 3], [0.1, 0.9])  # the fleet's row 0 and a vehicle's own row 2
+    rows = np.array([1, 2, 3])
+    pairwise = TrustView(memory, rows, 0.4, 0.5)
+    fleet = TrustView(memory, rows, 0.4, 0.5, truster_rows=np.zeros(3, dtype=np.int64))
+    assert pairwise.between([0, 1], [2, 2]).tolist() == [0.5, 0.9]
+    assert fleet.between([0, 1], [2, 2]).tolist() == [0.1, 0.1]
+
+
 PARAMS = (
     TrustParams(),
     TrustParams(initial_trust=0.0, tau=0.0, w_safety=0.0, d_safe_m=0.0),
@@ -197,16 +244,18 @@ def test_fused_rewards_equal_the_reference(step):
     event(f"a CAV with neighbours: {bool((reference.cooperative != reference.self_reward).any())}")
 
 
-@pytest.mark.parametrize("method, penetration, update", [("human", 50.0, "ewma"), ("trust-sensitive-hv", 70.0, "ewma"),
-                                                         ("game-theory", 60.0, "ewma"),
-                                                         ("trust-sensitive-hv", 70.0, "asymmetric")])
-def test_episode_tables_are_the_same_with_the_references(monkeypatch, method, penetration, update):
+@pytest.mark.parametrize("method, penetration, update, sharing", [
+    ("human", 50.0, "ewma", "pairwise"), ("trust-sensitive-hv", 70.0, "ewma", "pairwise"),
+    ("game-theory", 60.0, "ewma", "pairwise"), ("trust-sensitive-hv", 70.0, "asymmetric", "pairwise"),
+    ("trust-sensitive-hv", 70.0, "ewma", "fleet")])
+def test_episode_tables_are_the_same_with_the_references(monkeypatch, method, penetration, update, sharing):
     """The observer and the stepper run the fused kernels; with the references in their place every table is
-    the same, under Eq 17 and under the asymmetric update."""
-    job = _job(method=method, penetration=penetration, density=1200, trust={"update": update})
+    the same, under Eq 17, under the asymmetric update, and with the fleet's trust pooled."""
+    job = _job(method=method, penetration=penetration, density=1200, trust={"update": update, "sharing": sharing})
     fused = run_episode(job)
     monkeypatch.setattr(trust_observer, "role_evidence_fused", role_evidence)
     monkeypatch.setattr(trust_observer, "update_in_order", update_by_role)
+    monkeypatch.setattr(trust_observer, "update_pooled", update_one_by_one)
     monkeypatch.setattr(stepper, "step_rewards_fused", step_rewards)
     reference = run_episode(job)
     assert_same_tables(fused, reference)

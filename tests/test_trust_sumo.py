@@ -91,6 +91,20 @@ def test_the_asymmetric_update_keeps_aggressive_drivers_below_tau_and_the_others
         assert _pooled(robust, style)[0] < _pooled(eq17, style)[0], style
 
 
+def test_fleet_shared_trust_pools_the_same_judgements_and_keeps_the_styles_apart(monkeypatch, mixed):
+    """`trust.sharing: fleet` (docs/decisions/trust_sharing.md): the human method's CAVs do not read trust, so both
+    readings judge the same traffic. The same judgements (role by role, δ by δ) go into one T_j per vehicle, which
+    still puts aggressive drivers below τ and the others at or above it, and which differs from the pairs' T_ij."""
+    tables, stepper = _run_keeping_stepper(monkeypatch, _job(method="human", penetration=55, density=1200,
+                                                             duration_s=900, trust={"sharing": "fleet"}))
+    pairwise_tables, pairwise = mixed
+    assert np.array_equal(stepper.totals.role_delta_counts, pairwise.totals.role_delta_counts)
+    fleet, pairs = tables["trust"].to_pandas(), pairwise_tables["trust"].to_pandas()
+    cooperative, normal, aggressive = (_pooled(fleet, s)[0] for s in STYLE_CODE)
+    assert aggressive < TAU <= min(cooperative, normal)
+    assert any(abs(_pooled(fleet, s)[0] - _pooled(pairs, s)[0]) > 1e-3 for s in STYLE_CODE)
+
+
 def test_single_style_populations_are_separated_over_seeds():
     """Non-overlapping 90 % confidence intervals of per-episode trust over 5 seeds, in the style order."""
     intervals = {}

@@ -109,3 +109,21 @@ def test_a_sweep_over_the_update_compares_eq17_with_the_asymmetric_update():
     back = MatrixSpec.model_validate({**base, "scenario": {"trust": {"update": "asymmetric"}},
                                       "variants": {"eq17": {"trust": {"update": "ewma", "asymmetric": None}}}})
     assert back.scenario_points()[0].scenario == ScenarioSpec()
+
+
+def test_trust_sharing_keeps_every_pairwise_job_id_and_fleet_enters_it(tmp_path):
+    """`trust.sharing` (docs/decisions/trust_sharing.md): pairwise, the default, is left out of the dump, so every
+    job id stays; fleet enters the id and the episode's parameters; a bad value is one line naming the field."""
+    written = ScenarioSpec.model_validate({"trust": {"sharing": "pairwise"}})
+    assert written == ScenarioSpec() and job(written).job_id == job(ScenarioSpec()).job_id
+    assert "sharing" not in written.model_dump(mode="json")["trust"]
+    fleet = load_trust(tmp_path, "    sharing: fleet\n").scenario
+    assert fleet.model_dump(mode="json")["trust"]["sharing"] == "fleet"
+    assert job(fleet).job_id != job(ScenarioSpec()).job_id
+    assert JobSpec.model_validate_json(job(fleet).model_dump_json()).job_id == job(fleet).job_id
+    assert EpisodeParams.for_scenario(fleet).trust.sharing == "fleet"
+    assert EpisodeParams.for_scenario(ScenarioSpec()).trust.sharing == "pairwise"
+    with pytest.raises(SpecError) as caught:
+        load_trust(tmp_path, "    sharing: v2v\n")
+    assert "\n" not in str(caught.value)
+    assert "scenario.trust.sharing: Input should be 'pairwise' or 'fleet'" in str(caught.value)

@@ -79,7 +79,8 @@ class EpisodeParams:
                                                     "alpha_down": spec.asymmetric.alpha_down}
         trust = TrustParams(initial_trust=spec.initial_trust, alpha_hat=spec.alpha_hat, tau=spec.tau,
                             scan_range_m=scenario.cav_scan_range_m,
-                            uniform_cooperation_factor=spec.uniform_cooperation_factor, update=spec.update, **rates)
+                            uniform_cooperation_factor=spec.uniform_cooperation_factor, update=spec.update,
+                            sharing=spec.sharing, **rates)
         game = replace(GameParams(), accepted_time_gap_s=scenario.pet_conflict_s, min_ttc_s=scenario.ttc_conflict_s,
                        decel_mps2=CAV_MAX_DECEL, scan_range_m=trust.scan_range_m)
         return EpisodeParams(scenario, trust, GameSetup(game, lane_end_gap_acceptance=scenario.lane_end_gap_acceptance))

@@ -22,7 +22,7 @@ from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
 from trustmarl_cli.trust.evidence import free_road_speed_mps
 from trustmarl_cli.trust.params import TrustParams
-from trustmarl_cli.trust.update import PairMemory, observe_interactions
+from trustmarl_cli.trust.update import PairMemory, observe_interactions, repeat_index
 
 
 def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
@@ -101,3 +101,23 @@ def update_in_order(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np
         if np.any(key[1:] == key[:-1]):
             return update_by_role(memory, ri, rj, role, delta, params)
     return observe_interactions(memory, ri, rj, delta, params, check_unique=False)
+
+
+def update_pooled(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np.ndarray, delta: np.ndarray,
+                  params: TrustParams) -> np.ndarray:
+    """Eq 17 (or the robust update) for judgements whose pairs may repeat, as fleet sharing lists them (every
+    truster the fleet's row): one update per judgement, a pair's in ROLES order and then in listing order, as
+    `update_by_role` orders them; T after each update.
+
+    Round r applies each pair's r-th judgement (`repeat_index`), unique pairs, through `update_in_order`. With
+    no pair repeated it is `update_in_order` itself."""
+    if delta.size == 0:
+        return np.empty(0)
+    order = np.argsort(role, kind="stable")  # ROLES order, listing order within a role
+    rounds = np.empty(delta.size, dtype=np.int64)
+    rounds[order] = repeat_index(ri[order], rj[order])
+    updated = np.empty(delta.size)
+    for r in range(int(rounds.max()) + 1):
+        mine = np.flatnonzero(rounds == r)
+        updated[mine] = update_in_order(memory, ri[mine], rj[mine], role[mine], delta[mine], params)
+    return updated

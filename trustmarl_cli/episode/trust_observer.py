@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order
+from trustmarl_cli.episode.trust_kernel import role_evidence_fused, update_in_order, update_pooled
 from trustmarl_cli.episode.trust_roles import ROLES, Intents, PreviousStep
 from trustmarl_cli.spec.models import SafeBoundSpec, TrustEvidenceSpec
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, LEFT, HumanDecisions, RoadState
@@ -37,6 +37,7 @@ from trustmarl_cli.trust.update import INITIAL_CAPACITY, PairMemory, TrustView
 
 MERGER_APPROACH_M = 50.0  # a CAV on the ramp this close to the acceleration lane is already trying to enter [m]
 NEVER = -np.inf  # last-judged time of a pair never judged [s]
+FLEET_ROW = 0  # under fleet sharing, the memory row every CAV trusts from; never a vehicle's
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,8 @@ class TrustObserver:
         self._last_judged = np.full((INITIAL_CAPACITY, INITIAL_CAPACITY, len(ROLES)), NEVER)
         self._row_of = np.full(n_slots, -1, dtype=np.int64)
         self._row_used = np.zeros(INITIAL_CAPACITY, dtype=bool)
+        self._fleet = params.sharing == "fleet"
+        self._row_used[FLEET_ROW] = self._fleet  # reserved: no vehicle gets it, no departure forgets it
         self._departed: list[np.ndarray] = []
         self._local = np.full(n_slots, -1, dtype=np.int64)
         self._previous = PreviousStep.unseen(n_slots)
@@ -115,7 +118,8 @@ class TrustObserver:
         self._last_judged[: old.shape[0], : old.shape[1]] = old
 
     def view(self, rows: np.ndarray) -> TrustView:
-        return TrustView(self.memory, rows, self.params.tau, self.params.initial_trust)
+        trusters = np.full(rows.shape, FLEET_ROW, dtype=np.int64) if self._fleet else None
+        return TrustView(self.memory, rows, self.params.tau, self.params.initial_trust, trusters)
 
     def view_for(self, slots: np.ndarray) -> TrustView:
         """Trust between these vehicles without observing anything (steps between observer steps)."""
@@ -143,11 +147,14 @@ class TrustObserver:
                                     self.params.scan_range_m, self.evidence, self.cav_bound)  # = role_evidence, fused
         truster, trusted, role, delta = found.truster, found.trusted, found.role, found.delta
         ri, rj = rows[truster], rows[trusted]
-        due = time_s - self._last_judged[ri, rj, role] >= self._periods[role]
+        due = time_s - self._last_judged[ri, rj, role] >= self._periods[role]  # per judging pair, shared or not
         truster, trusted, role, delta, ri, rj = (a[due] for a in (truster, trusted, role, delta, ri, rj))
         self._last_judged[ri, rj, role] = time_s
-        # = update_by_role, fused for speed
-        updated = update_in_order(self.memory, ri, rj, role, delta, self.params)  # Eq 17, or the robust update
+        if self._fleet:  # the same judgements, pooled in the fleet's row: one T_j per trusted vehicle
+            updated = update_pooled(self.memory, np.full(ri.shape, FLEET_ROW, dtype=np.int64), rj, role, delta,
+                                    self.params)
+        else:  # = update_by_role, fused for speed
+            updated = update_in_order(self.memory, ri, rj, role, delta, self.params)  # Eq 17, or the robust update
         partner = self._partners(human, is_cav, (found.watcher, found.watched))
         self._remember(time_s, road, human, slots)
         return TrustObservation(truster, trusted, role, delta, updated, partner, view)

@@ -200,3 +200,14 @@ def update_by_role(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np.
             updated[mine] = observe_interactions(memory, ri[mine], rj[mine], delta[mine], params,
                                                  check_unique=False)
     return updated
+
+
+def update_one_by_one(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np.ndarray, delta: np.ndarray,
+                      params: TrustParams) -> np.ndarray:
+    """Eq 17 (or the robust update) once per judgement, in ROLES order and then in listing order, pairs free to
+    repeat (fleet sharing: every truster is the fleet's row); T after each update. The reference of
+    `trust_kernel.update_pooled`."""
+    updated = np.empty(delta.size)
+    for k in np.argsort(role, kind="stable"):
+        updated[k] = observe_interactions(memory, ri[k:k + 1], rj[k:k + 1], delta[k:k + 1], params)[0]
+    return updated

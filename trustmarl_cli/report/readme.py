@@ -232,13 +232,16 @@ def render_figure4(root: Path) -> str:
 WHERE_TRUST_COLUMNS = (("collision_rate_pct", "conflicts", 1, "points"), ("mean_travel_time_s", "travel time", 2, "s"),
                        ("mean_merge_zone_rms_jerk_mps3", "merge-zone jerk", 3, "m/s³"))
 """The robustness table's metrics: column, name, digits, unit (every one better lower)."""
-ROBUSTNESS_COMPARISONS = (  # (README header, where_trust_matters.csv's comparison, or None: paired_vs_trust_marl.csv)
-    ("`trust-marl` − `marl-gt`", "trust-marl − marl-gt"),
-    ("`trust-sensitive-hv` − `game-theory`", "trust-sensitive-hv − game-theory"),
-    ("asymmetric − Eq 17 (`trust-marl`)", "trust-marl-robust − trust-marl: asymmetric − ewma"),
-    ("trained against deception − `trust-marl`", None),
+ROBUSTNESS_COMPARISONS = (  # (README header, CSV, where_trust_matters.csv's comparison or the paired method)
+    ("`trust-marl` − `marl-gt`", "where_trust_matters.csv", "trust-marl − marl-gt"),
+    ("`trust-sensitive-hv` − `game-theory`", "where_trust_matters.csv", "trust-sensitive-hv − game-theory"),
+    ("asymmetric − Eq 17 (`trust-marl`)", "where_trust_matters.csv", "trust-marl-robust − trust-marl: asymmetric − ewma"),
+    ("trained against deception − `trust-marl`", "paired_vs_trust_marl.csv", "trust-marl-deception"),
+    ("fleet-shared: `trust-marl` − `marl-gt`", "where_trust_matters.csv", "trust-marl-fleet − marl-gt"),
+    ("fleet-shared: `trust-sensitive-hv` − `game-theory`", "where_trust_matters.csv",
+     "trust-sensitive-hv-fleet − game-theory"),
 )
-DECEPTION_ALIAS = "trust-marl-deception"
+TRUST_CHANGED_METHODS = ("trust-marl", "trust-sensitive-hv", "trust-marl-fleet", "trust-sensitive-hv-fleet")
 
 
 def _reached(rows: pd.DataFrame, word: str) -> list[str]:
@@ -272,15 +275,18 @@ def render_where_trust_matters(root: Path) -> str:
     variant is in the full report."""
     folder = root / "robustness"
     metrics = [m for m, *_ in WHERE_TRUST_COLUMNS]
-    diffs = _csv(folder, "where_trust_matters.csv")
-    diffs = diffs[diffs["metric"].isin(metrics)].assign(variant=lambda f: f["variant"].fillna(""))
-    vs_plain = _csv(folder, "paired_vs_trust_marl.csv")
-    vs_plain = vs_plain[(vs_plain["method"] == DECEPTION_ALIAS) & vs_plain["metric"].isin(metrics)]
-    vs_plain = vs_plain.assign(variant=lambda f: f["variant"].fillna(""))
+    sources = {}
+    for name, key in (("where_trust_matters.csv", "comparison"), ("paired_vs_trust_marl.csv", "method")):
+        frame = _csv(folder, name) if (folder / name).is_file() else pd.DataFrame(columns=[key, "variant", "metric"])
+        sources[name] = (frame[frame["metric"].isin(metrics)].assign(variant=lambda f: f["variant"].fillna("")), key)
+    diffs = sources["where_trust_matters.csv"][0]
     variants = _matrix_order(folder, diffs["variant"])
     rows, shown = [], []
-    for header, comparison in ROBUSTNESS_COMPARISONS:
-        mine = vs_plain if comparison is None else diffs[diffs["comparison"] == comparison]
+    for header, name, selected in ROBUSTNESS_COMPARISONS:
+        frame, key = sources[name]
+        mine = frame[frame[key] == selected]
+        if mine.empty:  # a comparison the published matrix did not run
+            continue
         shown.append(mine)
         cells = []
         for word in (HELPS, HURTS):
@@ -289,8 +295,9 @@ def render_where_trust_matters(root: Path) -> str:
             cells.append("; ".join(where) or "nowhere")
         neutral = sum(verdict(m, h) == NO_DIFFERENCE for m, h in zip(mine["mean_diff"], mine["ci_half_width"],
                                                                      strict=True))
-        rows.append([header, *cells, f"{neutral} of {len(mine)}" if len(mine) else "n/a"])
-    everything = pd.concat(shown, ignore_index=True)
+        rows.append([header, *cells, f"{neutral} of {len(mine)}"])
+    everything = pd.concat(shown, ignore_index=True) if shown else pd.DataFrame(columns=["mean_diff", "ci_half_width",
+                                                                                        "n_pairs"])
     words = pd.Series([verdict(m, h) for m, h in zip(everything["mean_diff"], everything["ci_half_width"],
                                                      strict=True)], dtype=object).value_counts()
     pairs = int(everything["n_pairs"].max()) if len(everything) else 0
@@ -301,35 +308,38 @@ def render_where_trust_matters(root: Path) -> str:
              + " (chance alone: about one in ten at 90 %).*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
-              changed.groupby("method", sort=True)["pooled_share"] if m in ("trust-marl", "trust-sensitive-hv")]
+              changed.groupby("method", sort=True)["pooled_share"] if m in TRUST_CHANGED_METHODS]
     if shares:
-        tally = tally[:-1] + (f" Trust changed {' and '.join(shares)} of the trust-typed games (against the same "
+        tally = tally[:-1] + (f" Trust changed {', '.join(shares)} of the trust-typed games (against the same "
                               "game typed without trust), by variant.*")
     header = ["comparison", HELPS, HURTS, NO_DIFFERENCE]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
 
 def render_trust_sensitivity(root: Path) -> str:
-    """One line per method of the α̂ × τ sweep: per scenario its conflicts' range over the sweep (with the number of
-    points where it is not the full α̂ × τ grid), and how far travel time and jerk move at most over any scenario's
-    sweep. Table 2's point is the sweep's centre; its values are in the full report."""
+    """The α̂ × τ sweep in one sentence: per method the widest span of its mean conflicts over the sweep's points on
+    any scenario (and the number of points where one is not the full α̂ × τ grid), then how far travel time and jerk
+    move at most over any method's and scenario's sweep. Per point: the full report."""
     folder = root / "trust-sensitivity"
     cells = _csv(folder, "sensitivity.csv")
     full_grid = cells["alpha_hat"].nunique() * cells["tau"].nunique()
-    lines = []
+    spans, spread, partial = [], {}, []
     for method, mine in cells.groupby("method", sort=True):
-        ranges, spread = [], {}
+        widest = 0.0
         for base, group in mine.groupby("base", sort=True):
-            values = group["collision_rate_pct_mean"]
-            points = "" if len(group) == full_grid else f", {len(group)} points"
-            ranges.append(f"{_num(values.min(), 1)}-{_num(values.max(), 1)} % (`{base}`{points})")
+            widest = max(widest, float(group["collision_rate_pct_mean"].max() - group["collision_rate_pct_mean"].min()))
+            if len(group) != full_grid:
+                partial.append(f"`{method}` on `{base}`: {len(group)} of {full_grid} points")
             for metric in ("mean_travel_time_s", "mean_merge_zone_rms_jerk_mps3"):
                 span = float(group[f"{metric}_mean"].max() - group[f"{metric}_mean"].min())
                 spread[metric] = max(spread.get(metric, 0.0), span)
-        lines.append(f"- `{method}`: conflicts {', '.join(ranges)}; travel time moves ≤ "
-                     f"{_num(spread['mean_travel_time_s'], 2)} s, merge-zone jerk ≤ "
-                     f"{_num(spread['mean_merge_zone_rms_jerk_mps3'], 3)} m/s³.")
-    return "\n".join(lines) + "\n\n" + provenance(folder)
+        spans.append(f"{_num(widest, 1)} points (`{method}`)")
+    bases = ", ".join(f"`{b}`" for b in sorted(cells["base"].unique()))
+    sentence = (f"On {bases}, conflicts span at most {' and '.join(spans)} over the sweep, travel time "
+                f"{_num(spread.get('mean_travel_time_s', math.nan), 2)} s and merge-zone jerk "
+                f"{_num(spread.get('mean_merge_zone_rms_jerk_mps3', math.nan), 3)} m/s³"
+                + (f" ({'; '.join(partial)})" if partial else "") + ".")
+    return sentence + "\n\n" + provenance(folder)
 
 
 def paper_claims_table(folder: Path, keys: Sequence[str]) -> str:

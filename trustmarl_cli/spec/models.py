@@ -315,7 +315,7 @@ class TrustSpec(_Frozen):
         description="λ of Eq 7 for marl and marl-gt (uniform Eq 12 weights): the mean λ of Eq 13 that trust-marl "
                     "measures in training (bench/probes/cooperation_factor.py) [-]")
     evidence: TrustEvidenceSpec = Field(default_factory=TrustEvidenceSpec)
-    # Both left out of the dump at their defaults (`_omit_the_default_update`).
+    # Left out of the dump at their defaults (`_omit_the_default_update`), as is `sharing`.
     update: Literal["ewma", "asymmetric"] = Field(
         "ewma",
         description="the trust update: ewma, Eq 17 with alpha_hat (the paper's); asymmetric, Eq 17 with the rates "
@@ -325,6 +325,11 @@ class TrustSpec(_Frozen):
         None,
         description="rates of the asymmetric update; only with update: asymmetric, which fills in the defaults "
                     "when it is left out")
+    sharing: Literal["pairwise", "fleet"] = Field(
+        "pairwise",
+        description="whose observations a CAV's trust pools: pairwise, its own (T_ij per pair, the paper's reading); "
+                    "fleet, every CAV's, shared over V2V (one T_j per trusted vehicle, the same judgements pooled; "
+                    "docs/decisions/trust_sharing.md)")
 
     @model_serializer(mode="wrap")
     def _omit_the_default_update(self, handler):
@@ -337,6 +342,8 @@ class TrustSpec(_Frozen):
                 data.pop("update", None)
             if self.asymmetric is None:
                 data.pop("asymmetric", None)
+            if self.sharing == "pairwise":
+                data.pop("sharing", None)
         return data
 
     @model_validator(mode="before")

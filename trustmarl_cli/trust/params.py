@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 TRUST_UPDATES = ("ewma", "asymmetric")  # the rules `trust.update.next_trust` applies; the spec's `TrustSpec.update`
+TRUST_SHARINGS = ("pairwise", "fleet")  # whose observations a CAV's trust pools; the spec's `TrustSpec.sharing`
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,9 @@ class TrustParams:
     alpha_down: float = 0.9
     """Ours: α_down, the asymmetric update's rate when δ lies below T (a defection): one defection takes any
     driver below τ (docs/decisions/robust_trust.md) [-]."""
+    sharing: str = "pairwise"
+    """Whose judgements a CAV's trust pools: "pairwise", its own (T_ij, Eq 17 per pair, the paper's reading) or
+    "fleet" (ours: every CAV's, shared over V2V, one T_j per trusted vehicle; docs/decisions/trust_sharing.md) [-]."""
     tau: float = 0.4
     """τ, trust threshold of Eqs 13 and 19 (Table 2) [-]."""
     scan_range_m: float = 100.0
@@ -52,6 +56,7 @@ class TrustParams:
             "initial_trust": 0.0 <= self.initial_trust <= 1.0,
             "alpha_hat": 0.0 < self.alpha_hat < 1.0,
             "update": self.update in TRUST_UPDATES,
+            "sharing": self.sharing in TRUST_SHARINGS,
             "alpha_up": 0.0 < self.alpha_up < 1.0,
             "alpha_down": 0.0 < self.alpha_down < 1.0,
             "tau": 0.0 <= self.tau < 1.0,

@@ -36,12 +36,14 @@ def step_rewards_fused(x_m: np.ndarray, is_cav: np.ndarray, partner: np.ndarray,
     n, p = x_m.size, params
     if isinstance(trust, UniformTrust):
         table, rows, unmet = _NO_TABLE, np.zeros(n, dtype=np.int64), trust.initial_trust
+        trusters = rows
     else:
         table, rows, unmet = trust.memory.table, np.asarray(trust.rows, dtype=np.int64), trust.memory.initial_trust
+        trusters = rows if trust.truster_rows is None else np.asarray(trust.truster_rows, dtype=np.int64)
     out = np.empty((5, n))  # R^self, R^coop, λ, R, R^coop with T(0)
     reward_pass(np.asarray(x_m, dtype=float), np.asarray(is_cav, dtype=np.bool_), np.asarray(partner, dtype=np.int64),
                 np.asarray(headway_m, dtype=float), np.asarray(jerk_mps3, dtype=float),
-                np.asarray(speed_mps, dtype=float), table, rows, float(unmet),
+                np.asarray(speed_mps, dtype=float), table, trusters, rows, float(unmet),
                 np.array([p.scan_range_m, p.d_safe_m, p.w_safety, p.w_comfort, p.w_efficiency, p.v_desired_mps,
                           p.initial_trust, p.tau]), out)
     return AgentRewards(out[0], out[1], out[2], out[3], out[4])

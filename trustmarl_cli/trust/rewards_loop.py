@@ -17,9 +17,10 @@ _jit = cached_jit(globals(), FROZEN_VALUES_DIGEST)
 
 
 @_jit
-def reward_pass(x, is_cav, partner, headway, jerk, speed, table, rows, unmet, constants, out):
-    """Eqs 7-13 of every vehicle into `out` rows (R^self, R^coop, λ, R, R^coop with T(0)); `table`, `rows` and
-    `unmet` are the trust memory, each vehicle's row in it and T(0) of a pair never met (`PairMemory.lookup`)."""
+def reward_pass(x, is_cav, partner, headway, jerk, speed, table, truster_rows, rows, unmet, constants, out):
+    """Eqs 7-13 of every vehicle into `out` rows (R^self, R^coop, λ, R, R^coop with T(0)); `table`, `truster_rows`,
+    `rows` and `unmet` are the trust memory, each vehicle's row in it as truster (the fleet's row under fleet
+    sharing) and as trusted, and T(0) of a pair never met (`PairMemory.lookup`, `TrustView.between`)."""
     scan, d_safe, w_safety, w_comfort, w_eff = constants[0], constants[1], constants[2], constants[3], constants[4]
     v_d, t0, tau = constants[5], constants[6], constants[7]
     n = x.shape[0]
@@ -45,7 +46,7 @@ def reward_pass(x, is_cav, partner, headway, jerk, speed, table, rows, unmet, co
                 j = order[rank]
                 if j == i:
                     continue
-                t = _lookup(table, capacity, rows[i], rows[j], unmet)
+                t = _lookup(table, capacity, truster_rows[i], rows[j], unmet)
                 z += t
                 weighted += t * r_self[j]
                 z_uniform += t0
@@ -56,7 +57,7 @@ def reward_pass(x, is_cav, partner, headway, jerk, speed, table, rows, unmet, co
         # Eq 13: λ from T towards the partner, else the mean T over N_i (Σ T_ij = Z_i), else T(0)
         trust_for_lambda = z / float(count) if count > 0 else t0
         if partner[i] >= 0:
-            trust_for_lambda = _lookup(table, capacity, rows[i], rows[partner[i]], unmet)
+            trust_for_lambda = _lookup(table, capacity, truster_rows[i], rows[partner[i]], unmet)
         factor = (trust_for_lambda - tau) / (1.0 - tau)
         factor = 0.0 if factor < 0.0 else (1.0 if factor > 1.0 else factor)
         lam[i] = factor

@@ -158,6 +158,23 @@ def observe_interactions(memory: PairMemory, i, j, delta, params: TrustParams | 
     return new
 
 
+def repeat_index(ri, rj) -> np.ndarray:
+    """For each pair (ri[k], rj[k]) in listing order, how often the same pair was listed before it (0 the first
+    time). Pooled trust (`TrustParams.sharing` "fleet") lists one shared truster row many times: the updates of
+    round r (repeat index r) are then unique pairs, applied after round r - 1's."""
+    ri, rj = np.asarray(ri, dtype=np.int64), np.asarray(rj, dtype=np.int64)
+    if ri.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    key = ri * (int(rj.max()) + 1) + rj
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    starts = np.r_[0, np.flatnonzero(sorted_key[1:] != sorted_key[:-1]) + 1]
+    group_start = np.repeat(starts, np.diff(np.r_[starts, key.size]))
+    out = np.empty(key.size, dtype=np.int64)
+    out[order] = np.arange(key.size) - group_start
+    return out
+
+
 @dataclass(frozen=True)
 class TrustView:
     """What a controller may read: T_ij between the vehicles of the current step (local indices)."""
@@ -166,11 +183,14 @@ class TrustView:
     rows: np.ndarray  # memory row of each vehicle of the step
     tau: float
     initial_trust: float
+    truster_rows: np.ndarray | None = None  # memory row of each vehicle as truster; None: `rows` (pairwise trust)
 
     def between(self, i, j) -> np.ndarray:
-        """T_ij for local index arrays i (truster) and j (trusted); T(0) for pairs never met [-]."""
+        """T_ij for local index arrays i (truster) and j (trusted); T(0) for pairs never met [-]. Under fleet
+        sharing every truster reads the fleet's row: T_j."""
         i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
-        return self.memory.lookup(self.rows[i], self.rows[j])
+        trusters = self.rows if self.truster_rows is None else self.truster_rows
+        return self.memory.lookup(trusters[i], self.rows[j])
 
 
 @dataclass(frozen=True)

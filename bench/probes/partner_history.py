@@ -1,0 +1,91 @@
+"""Measurement: at each trust-typed lane-change game, had the ego (or, under fleet sharing, any CAV) judged its
+partner before? A partner never judged reads T(0) = 0.5 >= τ, exactly as the no-trust twin types a human, so only
+games with history can come out otherwise.
+
+    PYTHONPATH=. .venv/bin/python bench/probes/partner_history.py experiments/robustness.yaml \
+        --variant default-mix --methods trust-sensitive-hv trust-marl trust-sensitive-hv-fleet trust-marl-fleet \
+        --seeds 0 1
+
+Counts game-steps (a game is solved at every step its ego plays it, and the learned gate solves its proposals too),
+whole episode, warm-up included. A partner that closes gaps (`DriverParams.closes_gaps`: the aggressive style, a
+deceptive one after its switch) is counted apart.
+
+Backs: docs/decisions/trust_sharing.md (why trust typed so few games, and what fleet sharing changes).
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from trustmarl_cli import __version__
+from trustmarl_cli.control.registry import available_methods
+from trustmarl_cli.plan.jobs import expand_matrix
+from trustmarl_cli.spec import JobSpec
+from trustmarl_cli.spec.load import load_matrix
+
+COLUMNS = ("partner_is_cav", "partner_closes_gaps", "judged_before", "trust")
+
+
+def games_of(job: JobSpec) -> np.ndarray:
+    """One row per trust-typed game with a partner: COLUMNS."""
+    from trustmarl_cli.control import games_kernel, learned
+    from trustmarl_cli.episode.loop import run_episode
+    from trustmarl_cli.trust.update import TrustView
+
+    rows: list[tuple[float, float, float, float]] = []
+    solve = games_kernel.solve_games_fused
+
+    def recording(state, cav_index, params, trust=None):
+        solved = solve(state, cav_index, params, trust)
+        view = getattr(trust, "view", trust)  # a perturbed view wraps the episode's
+        if solved is not None and isinstance(view, TrustView):
+            ego, follower = solved.ego[solved.near], solved.follower[solved.near]
+            trusters = view.rows if view.truster_rows is None else view.truster_rows
+            judged = view.memory.known(trusters[ego], view.rows[follower])
+            rows.extend(zip(state.is_cav[follower].astype(float), state.params.closes_gaps[follower].astype(float),
+                            judged.astype(float), view.between(ego, follower), strict=True))
+        return solved
+
+    games_kernel.solve_games_fused = recording
+    learned.solve_games_fused = recording
+    run_episode(job)
+    return np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("matrices", nargs="+", type=Path)
+    parser.add_argument("--variant", default=None, help="only this variant label of the matrices")
+    parser.add_argument("--methods", nargs="+", default=None, help="only these methods (or aliases)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="only these seeds")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    args = parser.parse_args()
+    jobs = [job for path in args.matrices
+            for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())
+            if (args.variant is None or job.variant == args.variant)
+            and (args.methods is None or job.method in args.methods) and (args.seeds is None or job.seed in args.seeds)]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        per_job = list(zip(jobs, pool.map(games_of, jobs), strict=True))
+    print(f"{len(jobs)} episodes; per method, pooled over seeds: game-steps, the share whose partner was judged "
+          "before, mean T where it was, and the share typed below τ")
+    print(f"{'method':<26} {'partner':<24} {'games':>7} {'judged':>7} {'T judged':>8} {'T < τ':>6}")
+    for method in sorted({job.method for job, _ in per_job}):
+        games = np.concatenate([g for job, g in per_job if job.method == method])
+        tau = next(job.scenario.trust.tau for job, _ in per_job if job.method == method)
+        for label, mine in (("CAV", games[:, 0] == 1), ("human, keeps gaps", (games[:, 0] == 0) & (games[:, 1] == 0)),
+                            ("human, closes gaps", (games[:, 0] == 0) & (games[:, 1] == 1))):
+            g = games[mine]
+            if not len(g):
+                continue
+            judged = g[:, 2] == 1
+            t_judged = g[judged, 3].mean() if judged.any() else float("nan")
+            print(f"{method:<26} {label:<24} {len(g):7d} {judged.mean():7.3f} {t_judged:8.3f} "
+                  f"{np.mean(g[:, 3] < tau):6.3f}")
+
+
+if __name__ == "__main__":
+    main()
