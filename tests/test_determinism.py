@@ -60,3 +60,14 @@ def test_another_seed_gives_other_content(tmp_path):
     assert content_hash(tmp_path, a) != content_hash(tmp_path, b)
 
 
+
+
+def test_a_job_rerun_from_its_saved_spec_gives_the_same_content(tmp_path):
+    """What `--retry-failed` and a single rerun read back is `_jobs/<id>.json`, whose keys are sorted (the driver
+    styles too); the episode must not depend on that order (traffic/drivers.py: sample_traits)."""
+    job = tiny_job()
+    assert execute_job(job, tmp_path / "first").ok
+    saved = store.read_job_spec(store.job_spec_path(tmp_path / "first", job.job_id))
+    assert saved.job_id == job.job_id and list(saved.scenario.drivers.styles) != list(job.scenario.drivers.styles)
+    assert execute_job(saved, tmp_path / "again").ok
+    assert content_hash(tmp_path / "first", job) == content_hash(tmp_path / "again", saved)

@@ -121,6 +121,25 @@ def test_demand_plan_splits_origins_and_cav_share_and_is_coupled_across_penetrat
     assert np.all(low.traits.style[low.is_cav] == CAV_STYLE)
 
 
+def test_driver_draws_do_not_depend_on_the_order_of_the_styles_mapping():
+    """A spec read back from its _jobs/ JSON has its style keys sorted (aggressive, cooperative, normal); it must
+    draw the same drivers as the matrix's (cooperative, normal, aggressive), deceptive included."""
+    default = DriverPopulationSpec()
+    styles = dict(default.styles)
+    styles["deceptive"] = styles["cooperative"].model_copy(update={"share": 0.2})
+    styles["normal"] = styles["normal"].model_copy(update={"share": 0.3})
+    written = DriverPopulationSpec(styles=styles)
+    resorted = DriverPopulationSpec.model_validate_json(written.model_dump_json())
+    resorted = DriverPopulationSpec(styles=dict(sorted(resorted.styles.items())))
+    assert list(resorted.styles) != list(written.styles)
+    is_cav = np.random.default_rng(1).random(500) < 0.3
+    a = sample_traits(np.random.default_rng(7), written, is_cav)
+    b = sample_traits(np.random.default_rng(7), resorted, is_cav)
+    for name in ("style", "desired_speed", "time_headway", "max_accel", "politeness"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert set(np.unique(a.style)) >= {0, 1, 2, 4}  # every style drawn, deceptive (code 4) too
+
+
 def test_driver_traits_follow_their_style():
     traits = sample_traits(np.random.default_rng(0), DriverPopulationSpec(), np.zeros(20_000, dtype=bool))
     cooperative, aggressive = traits.style == 0, traits.style == 2

@@ -84,9 +84,12 @@ def sample_traits(rng: np.random.Generator, population: DriverPopulationSpec, is
 
     Every driver consumes the same number of draws whatever its type, so the
     traits of the n-th human do not depend on how many CAVs came before it.
+    Styles are drawn in style-code order (STYLE_NAMES), never in the order of the
+    spec's mapping: a spec read back from its `_jobs/` JSON, whose keys are sorted,
+    draws the same drivers as the matrix it came from.
     """
     n = is_cav.size
-    names = list(population.styles)
+    names = sorted(population.styles, key=STYLE_CODE.__getitem__)
     shares = np.array([population.styles[s].share for s in names])
     style_idx = rng.choice(len(names), size=n, p=shares / shares.sum())
     style = np.array([STYLE_CODE[s] for s in names], dtype=np.int8)[style_idx]
