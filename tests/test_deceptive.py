@@ -328,27 +328,31 @@ def test_the_time_and_encounter_switches_happen_where_the_spec_says(monkeypatch)
 def _same_but_the_label(got: dict, want: dict, label: str, as_label: str) -> None:
     """The two episodes' tables agree in every column, the style labels and the switch times aside; the trust
     table's `label` columns are the other's `as_label` ones."""
+    names = {label: as_label}
     vehicles = [tables["vehicles"].to_pandas() for tables in (got, want)]
     assert (vehicles[0]["style"] == label).sum() > 10
-    relabelled = vehicles[0]["style"].replace(label, as_label)
+    relabelled = vehicles[0]["style"].replace(names)
     assert (relabelled == vehicles[1]["style"]).all()
-    followers = vehicles[0]["merge_follower_style"].replace(label, as_label)
+    followers = vehicles[0]["merge_follower_style"].replace(names)
     assert (followers == vehicles[1]["merge_follower_style"]).all()
     ignore = ["job_id", "style", "merge_follower_style", "switch_s"]
     pd.testing.assert_frame_equal(vehicles[0].drop(columns=ignore), vehicles[1].drop(columns=ignore), check_exact=True)
     trust = [tables["trust"].to_pandas() for tables in (got, want)]
-    for kind in ("mean", "n"):
-        pd.testing.assert_series_equal(trust[0][f"{kind}_trust_{label}"], trust[1][f"{kind}_trust_{as_label}"],
-                                       check_names=False, check_exact=True)
-    others = [c for c in trust[0].columns if label not in c and as_label not in c and c != "job_id"]
+    for mine, theirs in names.items():
+        for kind in ("mean", "n"):
+            pd.testing.assert_series_equal(trust[0][f"{kind}_trust_{mine}"], trust[1][f"{kind}_trust_{theirs}"],
+                                           check_names=False, check_exact=True)
+    involved = {*names, *names.values()}
+    others = [c for c in trust[0].columns if not any(n in c for n in involved) and c != "job_id"]
     pd.testing.assert_frame_equal(trust[0][others], trust[1][others], check_exact=True)
     flows = [tables["flows"].to_pandas().drop(columns="job_id") for tables in (got, want)]
     pd.testing.assert_frame_equal(flows[0], flows[1], check_exact=True)
 
 
 def _relabelled(style: str, name: str, spec: dict) -> DriverPopulationSpec:
-    """The default mix with `style`'s place (its position and share) given to `name` driving by `spec`: the same
-    drivers draw the same style index and the same traits, only the label differs."""
+    """The default mix with `style`'s share given to `name` driving by `spec`. Styles are drawn in style-code order
+    (traffic/drivers.py: sample_traits), so the same drivers draw the same traits only where `name` sorts into
+    `style`'s slot: deceptive (the last code) into aggressive's."""
     return DriverPopulationSpec(styles={
         (name if key == style else key): ({**spec, "share": value.share} if key == style else value)
         for key, value in DEFAULT_STYLES.items()})
@@ -369,13 +373,20 @@ def test_the_observer_never_reads_the_label():
 
 
 def test_a_deceptive_driver_that_never_switches_drives_as_a_cooperative_one():
-    drivers = {"deceptive": _relabelled("cooperative", "deceptive",
-                                        {**COOPERATIVE, "deception": {"switch_position_m": 5_000.0}}),
-               "cooperative": DriverPopulationSpec()}
+    """Normal drivers and deceptive ones with cooperative traits whose switch is never reached, against the same
+    normal drivers and the same cooperative traits under an honest label. Styles are drawn in code order, so the
+    honest twin's label must sort into the deceptive slot, after 'normal' (whose yielding the CAVs copy): it is
+    'aggressive', with the cooperative spec; only the label differs."""
+    normal = DEFAULT_STYLES["normal"].model_copy(update={"share": 0.7})
+    cooperative = DEFAULT_STYLES["cooperative"].model_copy(update={"share": 0.3})
+    deceptive = DriverPopulationSpec.model_validate({"styles": {
+        "normal": normal.model_dump(),
+        "deceptive": {**cooperative.model_dump(), "deception": {"switch_position_m": 5_000.0}}}})
+    honest = DriverPopulationSpec(styles={"normal": normal, "aggressive": cooperative})
     got, want = (run_episode(_job(method="trust-sensitive-hv", penetration=50, density=1200, duration_s=300,
-                                  drivers=drivers[name])) for name in ("deceptive", "cooperative"))
+                                  drivers=drivers)) for drivers in (deceptive, honest))
     assert got["vehicles"].to_pandas().switch_s.isna().all()
-    _same_but_the_label(got, want, "deceptive", "cooperative")
+    _same_but_the_label(got, want, "deceptive", "aggressive")
 
 
 def test_same_job_same_tables():
