@@ -138,6 +138,14 @@ def updates(draw):
         np.array(delta), draw(st.sampled_from(UPDATES))
 
 
+def _assert_same_memories(got: PairMemory, want: PairMemory) -> None:
+    """Every pair (one row past the larger capacity too) reads the same T and the same known flag."""
+    everyone = np.arange(max(got.capacity, want.capacity) + 1)
+    i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
+    assert np.array_equal(got.lookup(i, j), want.lookup(i, j))
+    assert np.array_equal(got.known(i, j), want.known(i, j))
+
+
 @settings(max_examples=300, deadline=None)
 @given(updates())
 def test_fused_update_equals_the_reference(update):
@@ -145,10 +153,7 @@ def test_fused_update_equals_the_reference(update):
     fused_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
     got, want = update_in_order(fused_memory, *rest), update_by_role(reference_memory, *rest)
     assert got.dtype == want.dtype and np.array_equal(got, want)
-    everyone = np.arange(max(fused_memory.capacity, reference_memory.capacity) + 1)
-    i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
-    assert np.array_equal(fused_memory.lookup(i, j), reference_memory.lookup(i, j))
-    assert np.array_equal(fused_memory.known(i, j), reference_memory.known(i, j))
+    _assert_same_memories(fused_memory, reference_memory)
     ri, rj = rest[0], rest[1]
     event(f"a pair in two roles: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
 
@@ -175,9 +180,7 @@ def test_the_pooled_update_equals_one_update_per_judgement_in_role_then_listing_
     pooled_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
     got, want = update_pooled(pooled_memory, *rest), update_one_by_one(reference_memory, *rest)
     assert got.dtype == want.dtype and np.array_equal(got, want)
-    everyone = np.arange(max(pooled_memory.capacity, reference_memory.capacity) + 1)
-    i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
-    assert np.array_equal(pooled_memory.lookup(i, j), reference_memory.lookup(i, j))
+    _assert_same_memories(pooled_memory, reference_memory)
     ri, rj = rest[0], rest[1]
     event(f"a pair judged twice: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
 

@@ -17,15 +17,11 @@ from __future__ import annotations
 
 import argparse
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
+from probe_jobs import add_selection_arguments, selected_jobs
 
-from trustmarl_cli import __version__
-from trustmarl_cli.control.registry import available_methods
-from trustmarl_cli.plan.jobs import expand_matrix
 from trustmarl_cli.spec import JobSpec
-from trustmarl_cli.spec.load import load_matrix
 
 COLUMNS = ("partner_is_cav", "partner_closes_gaps", "judged_before", "trust")
 
@@ -58,16 +54,9 @@ def games_of(job: JobSpec) -> np.ndarray:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("matrices", nargs="+", type=Path)
-    parser.add_argument("--variant", default=None, help="only this variant label of the matrices")
-    parser.add_argument("--methods", nargs="+", default=None, help="only these methods (or aliases)")
-    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="only these seeds")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    add_selection_arguments(parser)
     args = parser.parse_args()
-    jobs = [job for path in args.matrices
-            for job in expand_matrix(load_matrix(path), __version__, known_methods=available_methods())
-            if (args.variant is None or job.variant == args.variant)
-            and (args.methods is None or job.method in args.methods) and (args.seeds is None or job.seed in args.seeds)]
+    jobs = selected_jobs(args)
     with ProcessPoolExecutor(args.jobs) as pool:
         per_job = list(zip(jobs, pool.map(games_of, jobs), strict=True))
     print(f"{len(jobs)} episodes; per method, pooled over seeds: game-steps, the share whose partner was judged "
