@@ -138,24 +138,24 @@ def updates(draw):
         np.array(delta), draw(st.sampled_from(UPDATES))
 
 
-def _assert_same_memories(got: PairMemory, want: PairMemory) -> None:
-    """Every pair (one row past the larger capacity too) reads the same T and the same known flag."""
-    everyone = np.arange(max(got.capacity, want.capacity) + 1)
+def _same_as_the_reference(update, fused, reference) -> bool:
+    """Run `fused` and `reference` on copies of one drawn memory and judgements: the same T after each update, and
+    every pair (one row past the larger capacity too) reads the same T and known flag. Whether a pair repeated."""
+    memory, ri, rj, *rest = update
+    got_memory, want_memory = copy.deepcopy(memory), copy.deepcopy(memory)
+    got, want = fused(got_memory, ri, rj, *rest), reference(want_memory, ri, rj, *rest)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    everyone = np.arange(max(got_memory.capacity, want_memory.capacity) + 1)
     i, j = np.repeat(everyone, everyone.size), np.tile(everyone, everyone.size)
-    assert np.array_equal(got.lookup(i, j), want.lookup(i, j))
-    assert np.array_equal(got.known(i, j), want.known(i, j))
+    assert np.array_equal(got_memory.lookup(i, j), want_memory.lookup(i, j))
+    assert np.array_equal(got_memory.known(i, j), want_memory.known(i, j))
+    return len(set(zip(ri.tolist(), rj.tolist()))) < ri.size
 
 
 @settings(max_examples=300, deadline=None)
 @given(updates())
 def test_fused_update_equals_the_reference(update):
-    memory, *rest = update
-    fused_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
-    got, want = update_in_order(fused_memory, *rest), update_by_role(reference_memory, *rest)
-    assert got.dtype == want.dtype and np.array_equal(got, want)
-    _assert_same_memories(fused_memory, reference_memory)
-    ri, rj = rest[0], rest[1]
-    event(f"a pair in two roles: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
+    event(f"a pair in two roles: {_same_as_the_reference(update, update_in_order, update_by_role)}")
 
 
 def test_repeat_index_counts_earlier_listings_of_the_same_pair():
@@ -176,13 +176,7 @@ def pooled_updates(draw):
 @settings(max_examples=300, deadline=None)
 @given(pooled_updates())
 def test_the_pooled_update_equals_one_update_per_judgement_in_role_then_listing_order(update):
-    memory, *rest = update
-    pooled_memory, reference_memory = copy.deepcopy(memory), copy.deepcopy(memory)
-    got, want = update_pooled(pooled_memory, *rest), update_one_by_one(reference_memory, *rest)
-    assert got.dtype == want.dtype and np.array_equal(got, want)
-    _assert_same_memories(pooled_memory, reference_memory)
-    ri, rj = rest[0], rest[1]
-    event(f"a pair judged twice: {len(set(zip(ri.tolist(), rj.tolist()))) < ri.size}")
+    event(f"a pair judged twice: {_same_as_the_reference(update, update_pooled, update_one_by_one)}")
 
 
 def test_two_judgements_of_one_vehicle_by_the_fleet_both_count():
