@@ -40,8 +40,7 @@ def games_of(job: JobSpec) -> np.ndarray:
         view = getattr(trust, "view", trust)  # a perturbed view wraps the episode's
         if solved is not None and isinstance(view, TrustView):
             ego, follower = solved.ego[solved.near], solved.follower[solved.near]
-            trusters = view.rows if view.truster_rows is None else view.truster_rows
-            judged = view.memory.known(trusters[ego], view.rows[follower])
+            judged = view.memory.known(view.trusting_rows[ego], view.rows[follower])
             rows.extend(zip(state.is_cav[follower].astype(float), state.params.closes_gaps[follower].astype(float),
                             judged.astype(float), view.between(ego, follower), strict=True))
         return solved

@@ -39,7 +39,7 @@ def step_rewards_fused(x_m: np.ndarray, is_cav: np.ndarray, partner: np.ndarray,
         trusters = rows
     else:
         table, rows, unmet = trust.memory.table, np.asarray(trust.rows, dtype=np.int64), trust.memory.initial_trust
-        trusters = rows if trust.truster_rows is None else np.asarray(trust.truster_rows, dtype=np.int64)
+        trusters = np.asarray(trust.trusting_rows, dtype=np.int64)
     out = np.empty((5, n))  # R^self, R^coop, λ, R, R^coop with T(0)
     reward_pass(np.asarray(x_m, dtype=float), np.asarray(is_cav, dtype=np.bool_), np.asarray(partner, dtype=np.int64),
                 np.asarray(headway_m, dtype=float), np.asarray(jerk_mps3, dtype=float),

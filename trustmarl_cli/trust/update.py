@@ -135,6 +135,11 @@ class PairMemory:
         self._table = grown
 
 
+def pair_keys(i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """One integer per pair (i[k], j[k]) of non-negative int64 rows, equal exactly where the pairs are; j.size > 0."""
+    return i * (int(j.max()) + 1) + j
+
+
 def observe_interactions(memory: PairMemory, i, j, delta, params: TrustParams | float, *,
                          check_unique: bool = True) -> np.ndarray:
     """Eq 17 (or the episode's robust update) applied to remembered trust: look up T_ij, update with δ, write
@@ -147,7 +152,7 @@ def observe_interactions(memory: PairMemory, i, j, delta, params: TrustParams | 
     """
     i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
     if check_unique and i.size:
-        keys = np.sort(i * (int(j.max()) + 1) + j)
+        keys = np.sort(pair_keys(i, j))
         if np.any(keys[1:] == keys[:-1]):
             raise ValueError("observe_interactions: a pair (i, j) appears more than once")
     if isinstance(params, TrustParams):
@@ -165,7 +170,7 @@ def repeat_index(ri, rj) -> np.ndarray:
     ri, rj = np.asarray(ri, dtype=np.int64), np.asarray(rj, dtype=np.int64)
     if ri.size == 0:
         return np.zeros(0, dtype=np.int64)
-    key = ri * (int(rj.max()) + 1) + rj
+    key = pair_keys(ri, rj)
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     starts = np.r_[0, np.flatnonzero(sorted_key[1:] != sorted_key[:-1]) + 1]
@@ -185,12 +190,16 @@ class TrustView:
     initial_trust: float
     truster_rows: np.ndarray | None = None  # memory row of each vehicle as truster; None: `rows` (pairwise trust)
 
+    @property
+    def trusting_rows(self) -> np.ndarray:
+        """The memory row each vehicle of the step trusts from: its own, or under fleet sharing the fleet's."""
+        return self.rows if self.truster_rows is None else self.truster_rows
+
     def between(self, i, j) -> np.ndarray:
         """T_ij for local index arrays i (truster) and j (trusted); T(0) for pairs never met [-]. Under fleet
         sharing every truster reads the fleet's row: T_j."""
         i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
-        trusters = self.rows if self.truster_rows is None else self.truster_rows
-        return self.memory.lookup(trusters[i], self.rows[j])
+        return self.memory.lookup(self.trusting_rows[i], self.rows[j])
 
 
 @dataclass(frozen=True)
