@@ -277,7 +277,7 @@ def render_where_trust_matters(root: Path) -> str:
     metrics = [m for m, *_ in WHERE_TRUST_COLUMNS]
     sources = {}
     for name, key in (("where_trust_matters.csv", "comparison"), ("paired_vs_trust_marl.csv", "method")):
-        frame = _csv(folder, name) if (folder / name).is_file() else pd.DataFrame(columns=[key, "variant", "metric"])
+        frame = _csv(folder, name)
         sources[name] = (frame[frame["metric"].isin(metrics)].assign(variant=lambda f: f["variant"].fillna("")), key)
     diffs = sources["where_trust_matters.csv"][0]
     variants = _matrix_order(folder, diffs["variant"])
