@@ -30,7 +30,7 @@ from trustmarl_cli.cli import app
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-MIN_README_COMMANDS = 10  # the README's CLI section alone shows more; an empty extraction must fail
+MIN_README_COMMANDS = 6  # the README's CLI section alone shows eight; an empty extraction must fail
 SHELL_LANGUAGES = {"", "bash", "sh", "shell", "console", "zsh", "shell-session", "sh-session", "text"}
 COMMAND_SEPARATORS = {";", "&&", "||", "|", "&"}
 REDIRECTIONS = {">", ">>", "<", ">&", "&>", "<<", "<<<", ">|"}

@@ -136,11 +136,11 @@ def test_the_robustness_table_gives_per_comparison_where_it_helps_hurts_or_makes
     lines = parts[0].splitlines()
     assert lines[0] == "| comparison | helps | hurts | no difference |"
     # per comparison only the (variant, metric) differences whose CI excludes zero, in the matrix's variant order
-    assert lines[2] == "| `trust-marl` − `marl-gt` | `default-mix`: travel time **−0.40 ± 0.30 s** | " \
-                       "`deceptive-0.3`: travel time **+0.90 ± 0.30 s** | 4 of 6 |"
+    assert lines[2] == "| `trust-marl` − `marl-gt` | `default-mix`: travel time −0.40 ± 0.30 s | " \
+                       "`deceptive-0.3`: travel time +0.90 ± 0.30 s | 4 of 6 |"
     assert lines[3] == "| `trust-sensitive-hv` − `game-theory` | nowhere | nowhere | 3 of 3 |"
     # the asymmetric update did not run here: no row
-    assert lines[4] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts **−2.0 ± 1.5 points** | " \
+    assert lines[4] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts −2.0 ± 1.5 points | " \
                        "nowhere | 0 of 1 |"
     assert len(lines) == 5
     assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
@@ -211,3 +211,39 @@ def test_the_figure5_table_gives_each_metric_over_the_penetrations_at_900_and_th
     assert lines[7:9] == ["| collisions (Section 6.2.2) | 2.5 % vs 5.2 % | 1.6 % vs 8.9 % | **supported** |",
                           ""]  # only the Figure 5 claims: no recovery row
     assert "`experiments/paper-short.yaml`" in lines[9]
+
+
+def test_what_trust_adds_pairs_trust_marl_with_marl_gt_per_penetration_bold_where_the_ci_excludes_zero(tmp_path):
+    folder = tmp_path / "learned-900"
+    folder.mkdir()
+    rows = [{"variant": None, "method": method, "penetration": p, "density": 900.0, "metric": metric, "n_pairs": 10,
+             "mean_diff": diff, "ci_half_width": 0.5, "excludes_zero": abs(diff) > 0.5}
+            for method in ("trust-marl", "game-theory") for p in (100.0, 70.0)
+            for metric, diff in (("collision_rate_pct", 1.4 if p == 100.0 else 0.2), ("mean_travel_time_s", -0.1),
+                                 ("mean_merge_zone_rms_jerk_mps3", 0.0), ("mean_delay_s", 9.0))]
+    pd.DataFrame(rows).to_csv(folder / "paired_vs_marl_gt.csv", index=False)
+    assert readme.what_trust_adds(folder) == (
+        "What trust adds, `trust-marl` − `marl-gt` (10 seed pairs, 90 % CI): "
+        "70 % CAV: conflicts +0.2 ± 0.5 points, travel time −0.10 ± 0.50 s, jerk +0.000 ± 0.500 m/s³; "
+        "100 % CAV: conflicts **+1.4 ± 0.5** points, travel time −0.10 ± 0.50 s, jerk +0.000 ± 0.500 m/s³.")
+
+
+def test_the_figure4_table_puts_one_shared_training_length_in_its_header_and_several_in_a_column(tmp_path):
+    folder = tmp_path / "figure4"
+    folder.mkdir()
+    _source(folder, "experiments/train/figure4.yaml")
+
+    def lines(steps: dict[str, int]) -> list[str]:
+        pd.DataFrame([{"algorithm": algorithm, "method": method, "env_steps": s, "n_seeds": 10, "mean": mean,
+                       "ci_half_width": 0.1}
+                      for (algorithm, method, mean) in (("masac", "trust-marl", -0.8), ("maddpg", "marl", -1.0))
+                      for s in (steps[algorithm] // 2, steps[algorithm])]).to_csv(
+            folder / "training_curves.csv", index=False)
+        return readme.render_figure4(tmp_path).splitlines()
+
+    same = lines({"masac": 10215, "maddpg": 10215})
+    assert same[0] == "| line | seeds | common return after 10,215 decision steps |"
+    assert same[2:4] == ["| MASAC + trust | 10 | −0.80 ± 0.10 |", "| MADDPG | 10 | −1.00 ± 0.10 |"]
+    several = lines({"masac": 10215, "maddpg": 8000})
+    assert several[0] == "| line | seeds | decision steps | common return at the end |"
+    assert several[3] == "| MADDPG | 10 | 8000 | −1.00 ± 0.10 |"

@@ -38,7 +38,6 @@ RESULTS_ROOT = Path("docs/results")
 SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
 LEARNED = ("trust-marl", "marl-gt", "marl", "noncoop-marl")  # the learned methods, in the tables' order
-LEARNED_WITH_GAME = ("trust-marl", "marl-gt")
 IDM_ROWS = ("trust-marl",)  # the methods shown under the idm bound too (and alone at 2,400 veh/h): safe against idm
 # is the bound's question
 BASELINES = ("human", "rule-based", "game-theory")
@@ -100,7 +99,7 @@ def provenance(folder: Path) -> str:
     source = read_source(folder)
     note = f" {source['note']}" if source.get("note") else ""
     return (f"*{source['code_version']}, `{source['matrix']}`: `{source['commands'][-1]}`.{note} "
-            f"[Full report]({_link(folder, 'report.md')}).*")
+            f"[Report]({_link(folder, 'report.md')}).*")
 
 
 def provenance_of_bounds(safe: Path, idm: Path) -> str:
@@ -112,7 +111,7 @@ def provenance_of_bounds(safe: Path, idm: Path) -> str:
     version = (first["code_version"] if first["code_version"] == second["code_version"]
                else f"{first['code_version']} and {second['code_version']}")
     return (f"*{version}, `{first['matrix']}`: `{first['commands'][-1]}`; `idm`: `{second['matrix']}`: "
-            f"`{second['commands'][-1]}`.{note} Full reports: [safe]({_link(safe, 'report.md')}), "
+            f"`{second['commands'][-1]}`.{note} Reports: [safe]({_link(safe, 'report.md')}), "
             f"[idm]({_link(idm, 'report.md')}).*")
 
 
@@ -154,9 +153,9 @@ def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None
 
 def render_learned_900(root: Path) -> str:
     safe, idm = root / "learned-900", root / "learned-900-idm"
-    # the two game methods (trust-marl against marl-gt is the question); rule-based is in Figure 5's table, game-theory
-    # in Table 3, marl's and noncoop-marl's rows are in the full reports, so the README's table stays one screen
-    rows = learned_control_rows(safe, "safe", methods=("human", *LEARNED_WITH_GAME))
+    # trust-marl under both bounds; marl-gt, marl and game-theory are Table 3's rows below, rule-based is in Figure 5's
+    # table, every method's row is in the full reports: the README's table stays one screen
+    rows = learned_control_rows(safe, "safe", methods=("human", *IDM_ROWS))
     if idm.is_dir():
         idm_rows = learned_control_rows(idm, "idm", methods=IDM_ROWS)
         # each idm row goes right after the safe row of its method and penetration
@@ -184,7 +183,24 @@ def render_table3(root: Path) -> str:
              *(f"{_signed(r[f'{m}_reduction_pct'], 1)} ± {_num(r[f'{m}_ci_half_width'], 1)}" for m, _ in TABLE3_METRICS)]
             for _, r in data.iterrows()]
     header = ["method", "pairs", *(f"{label} reduction (%)" for _, label in TABLE3_METRICS)]
-    return "\n\n".join([_table(header, rows), f"*The runs of the table above ([report]({_link(folder, 'report.md')})).*"])
+    return "\n\n".join([_table(header, rows), what_trust_adds(folder),
+                        f"*The runs of the table above ([report]({_link(folder, 'report.md')})).*"])
+
+
+def what_trust_adds(folder: Path) -> str:
+    """Table 3's question in one sentence: `trust-marl` − `marl-gt`, paired seed by seed, per penetration, on the
+    three metrics (paired_vs_marl_gt.csv); bold where the 90 % CI excludes zero."""
+    paired = _csv(folder, "paired_vs_marl_gt.csv")
+    mine = paired[(paired["method"] == "trust-marl") & paired["metric"].isin([m for m, *_ in WHERE_TRUST_COLUMNS])]
+    parts = []
+    for penetration, at in mine.groupby("penetration", sort=True):
+        by_metric = at.set_index("metric")
+        cells = [f"{name} {_diff(by_metric.loc[m], digits)} {unit}"
+                 for m, name, digits, unit in WHERE_TRUST_COLUMNS if m in by_metric.index]
+        parts.append(f"{penetration:g} % CAV: {', '.join(cells)}")
+    pairs = int(mine["n_pairs"].max()) if len(mine) else 0
+    return (f"What trust adds, `trust-marl` − `marl-gt` ({pairs} seed pairs, 90 % CI): {'; '.join(parts)}."
+            if parts else "What trust adds: `marl-gt` was not paired against (`--paired-against marl-gt`).")
 
 
 CAPACITY_COLUMNS = (("mean_travel_time_s", "travel time (s)", 1), ("mainline_throughput_vph", "mainline throughput (veh/h)", 0))
@@ -222,15 +238,18 @@ def render_figure4(root: Path) -> str:
     curves = _csv(folder, "training_curves.csv")
     final = (curves.sort_values("env_steps").groupby(["algorithm", "method"]).tail(1)
              .sort_values(["mean", "algorithm", "method"], ascending=[False, True, True]))
+    steps = final["env_steps"].unique()
     rows = [[f"{r['algorithm'].upper()}" + (" + trust" if r["method"] == "trust-marl" else ""), str(int(r["n_seeds"])),
-             f"{r['env_steps']:.0f}", f"{_signed(r['mean'], 2)} ± {_num(r['ci_half_width'], 2)}"]
+             *([] if len(steps) == 1 else [f"{r['env_steps']:.0f}"]), f"{_signed(r['mean'], 2)} ± {_num(r['ci_half_width'], 2)}"]
             for _, r in final.iterrows()]
-    header = ["line", "seeds", "decision steps", "common return at the end"]
+    # one training length for every line goes into the header, several get a column
+    header = ["line", "seeds", *(["decision steps", "common return at the end"] if len(steps) != 1
+                                 else [f"common return after {steps[0]:,.0f} decision steps"])]
     return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
 WHERE_TRUST_COLUMNS = (("collision_rate_pct", "conflicts", 1, "points"), ("mean_travel_time_s", "travel time", 2, "s"),
-                       ("mean_merge_zone_rms_jerk_mps3", "merge-zone jerk", 3, "m/s³"))
+                       ("mean_merge_zone_rms_jerk_mps3", "jerk", 3, "m/s³"))
 """The robustness table's metrics: column, name, digits, unit (every one better lower)."""
 ROBUSTNESS_COMPARISONS = (  # (README header, CSV, where_trust_matters.csv's comparison or the paired method)
     ("`trust-marl` − `marl-gt`", "where_trust_matters.csv", "trust-marl − marl-gt"),
@@ -246,7 +265,7 @@ TRUST_CHANGED_METHODS = ("trust-marl", "trust-sensitive-hv", "trust-marl-fleet",
 
 def _reached(rows: pd.DataFrame, word: str) -> list[str]:
     """The metrics of one comparison on one variant whose verdict is `word` (helps or hurts), as 'travel time
-    **+0.57 ± 0.50 s**'."""
+    +0.57 ± 0.50 s' (the column says which: no bold needed)."""
     by_metric = rows.set_index("metric")
     parts = []
     for metric, name, digits, unit in WHERE_TRUST_COLUMNS:
@@ -254,7 +273,7 @@ def _reached(rows: pd.DataFrame, word: str) -> list[str]:
             continue
         r = by_metric.loc[metric]
         if verdict(r["mean_diff"], r["ci_half_width"]) == word:
-            parts.append(f"{name} **{_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}**")
+            parts.append(f"{name} {_signed(r['mean_diff'], digits)} ± {_num(r['ci_half_width'], digits)} {unit}")
     return parts
 
 
@@ -305,13 +324,13 @@ def render_where_trust_matters(root: Path) -> str:
              f"differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
              f"{int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
-             + " (chance alone: about one in ten at 90 %).*")
+             + " (chance alone: one in ten).*")
     changed = _csv(folder, "trust_changed_games.csv")
     shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in TRUST_CHANGED_METHODS]
     if shares:
-        tally = tally[:-1] + (f" Trust changed {', '.join(shares)} of the trust-typed games (against the same "
-                              "game typed without trust), by variant.*")
+        tally = tally[:-1] + (f" Trust changed {', '.join(shares)} of the trust-typed games (against the game "
+                              "typed without trust), by variant.*")
     header = ["comparison", HELPS, HURTS, NO_DIFFERENCE]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
