@@ -40,7 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # code_version "golden" and no policies, taken from the tree before variants existed (066eb19). The run matrices'
 # digests were taken again at 0.6.0, whose `trust.evidence.cav_followers` changed the default judging and so every
 # scenario's dump (test_deceptive.py, 'a default scenario dumps exactly as before'); at 0.5.0 this test held
-# with 066eb19's values, so the variants axis itself changed no id.
+# with 066eb19's values, so the variants axis itself changed no id. learned-2400(-idm).yaml grew from 5 to 10 seeds
+# at 0.6.0; their seeds 0-4 alone still give the 5-seed digests, (20, "4830ff2757975d12") and (10, "e898d6267bf14a95").
 IDS_BEFORE_VARIANTS = {
     "ablation-ci.yaml": (10, "ccc08fe529fa2f38"),
     "ablation.yaml": (150, "d806148d6c6f593d"),
@@ -49,8 +50,8 @@ IDS_BEFORE_VARIANTS = {
     "dynamic-ci.yaml": (4, "8970edae720d6188"),
     "dynamic.yaml": (40, "e13dc9f8f4ecfa15"),
     "games-margins.yaml": (30, "c94bd28d68142578"),
-    "learned-2400-idm.yaml": (10, "e898d6267bf14a95"),
-    "learned-2400.yaml": (20, "4830ff2757975d12"),
+    "learned-2400-idm.yaml": (20, "79746f5e345986e6"),
+    "learned-2400.yaml": (40, "47c55b2bbcd84d6d"),
     "learned-900-idm.yaml": (100, "89e166549d027368"),
     "learned-900.yaml": (140, "b3456bde8d6b97a8"),
     "learned-eval.yaml": (60, "884e1ff99a5ccfcd"),
