@@ -22,7 +22,7 @@ from trustmarl_cli.traffic import idm
 from trustmarl_cli.traffic.human_driver import ACCEL_LANE, HumanDecisions, RoadState
 from trustmarl_cli.trust.evidence import free_road_speed_mps
 from trustmarl_cli.trust.params import TrustParams
-from trustmarl_cli.trust.update import PairMemory, observe_interactions, pair_keys, repeat_index
+from trustmarl_cli.trust.update import PairMemory, any_pair_repeats, observe_interactions, repeat_index
 
 
 def role_evidence_fused(time_s: float, road: RoadState, human: HumanDecisions, accel_now: np.ndarray,
@@ -96,10 +96,8 @@ def update_in_order(memory: PairMemory, ri: np.ndarray, rj: np.ndarray, role: np
     """
     if delta.size == 0:
         return np.empty(0)
-    if role.min() != role.max():
-        key = np.sort(pair_keys(ri, rj))
-        if np.any(key[1:] == key[:-1]):
-            return update_by_role(memory, ri, rj, role, delta, params)
+    if role.min() != role.max() and any_pair_repeats(ri, rj):
+        return update_by_role(memory, ri, rj, role, delta, params)
     return observe_interactions(memory, ri, rj, delta, params, check_unique=False)
 
 

@@ -140,6 +140,12 @@ def pair_keys(i: np.ndarray, j: np.ndarray) -> np.ndarray:
     return i * (int(j.max()) + 1) + j
 
 
+def any_pair_repeats(i: np.ndarray, j: np.ndarray) -> bool:
+    """Whether some pair (i[k], j[k]) of non-negative int64 rows is listed more than once; j.size > 0."""
+    keys = np.sort(pair_keys(i, j))
+    return bool(np.any(keys[1:] == keys[:-1]))
+
+
 def observe_interactions(memory: PairMemory, i, j, delta, params: TrustParams | float, *,
                          check_unique: bool = True) -> np.ndarray:
     """Eq 17 (or the episode's robust update) applied to remembered trust: look up T_ij, update with δ, write
@@ -152,8 +158,7 @@ def observe_interactions(memory: PairMemory, i, j, delta, params: TrustParams | 
     """
     i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
     if check_unique and i.size:
-        keys = np.sort(pair_keys(i, j))
-        if np.any(keys[1:] == keys[:-1]):
+        if any_pair_repeats(i, j):
             raise ValueError("observe_interactions: a pair (i, j) appears more than once")
     if isinstance(params, TrustParams):
         new = next_trust(memory.lookup(i, j), delta, params)
