@@ -96,6 +96,37 @@ def test_a_table_of_both_bounds_names_both_matrices_commands_and_reports_in_one_
     assert line.endswith("[safe](docs/results/learned-900/report.md), [idm](docs/results/learned-900-idm/report.md).*")
 
 
+def _near_capacity(folder: Path, matrix: str, travel_time: float, teleports: int) -> None:
+    """A minimal published learned-2400 folder: `trust-marl` and `game-theory` paired against `human`."""
+    folder.mkdir(parents=True)
+    rows = [{"method": method, "penetration": 70.0, "density": 2400.0, "metric": metric, "n_pairs": 10,
+             "mean_diff": value - base, "ci_half_width": 5.0, "excludes_zero": abs(value - base) > 5.0,
+             "method_mean": value, "baseline_mean": base}
+            for method in ("trust-marl", "game-theory")
+            for metric, value, base in (("mean_travel_time_s", travel_time, 337.3),
+                                        ("mainline_throughput_vph", 2350.0, 2392.0))]
+    pd.DataFrame(rows).to_csv(folder / "paired_vs_human.csv", index=False)
+    pd.DataFrame([{"method": m, "n_collisions_total": 0, "n_teleports_total": n}
+                  for m, n in (("human", 0), ("trust-marl", teleports), ("game-theory", 9))]).to_csv(
+        folder / "safety_events.csv", index=False)
+    _source(folder, matrix)
+
+
+def test_the_near_capacity_table_gives_human_then_trust_marl_under_each_published_bound(tmp_path):
+    _near_capacity(tmp_path / "learned-2400", "experiments/learned-2400.yaml", 337.7, 0)
+    only_safe = readme.render_learned_2400(tmp_path).split("\n\n")[0].splitlines()
+    assert len(only_safe) == 4  # header, rule, human, trust-marl safe: no idm folder, no idm row
+    _near_capacity(tmp_path / "learned-2400-idm", "experiments/learned-2400-idm.yaml", 382.9, 3)
+    table, line = readme.render_learned_2400(tmp_path).split("\n\n")
+    lines = table.splitlines()
+    assert lines[0] == "| method | bound | travel time (s) | mainline throughput (veh/h) | collisions | teleports |"
+    assert lines[2] == "| `human` |  | 337.3 | 2392 | 0 | 0 |"
+    assert lines[3] == "| `trust-marl` | safe | 337.7 (+0.4 ± 5.0) | 2350 (**−42 ± 5**) | 0 | 0 |"
+    assert lines[4] == "| `trust-marl` | idm | 382.9 (**+45.6 ± 5.0**) | 2350 (**−42 ± 5**) | 0 | 3 |"
+    assert len(lines) == 5  # game-theory's rows stay in the full reports
+    assert "`experiments/learned-2400.yaml`" in line and "`idm`: `experiments/learned-2400-idm.yaml`" in line
+
+
 def test_rewrite_fills_only_the_marked_blocks_and_refuses_an_unknown_one(tmp_path):
     _published(tmp_path / "learned-900")
     text = "intro\n<!-- results:learned-900 -->\nold\n<!-- /results -->\noutro\n"
@@ -143,8 +174,8 @@ def test_the_robustness_table_gives_per_comparison_where_it_helps_hurts_or_makes
     assert lines[4] == "| trained against deception − `trust-marl` | `deceptive-0.3`: conflicts −2.0 ± 1.5 points | " \
                        "nowhere | 0 of 1 |"
     assert len(lines) == 5
-    assert "10 paired differences (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
-    assert "Trust changed `trust-marl` 9.3-12.6 % of the trust-typed games" in parts[1]
+    assert "10 paired differences on `default-mix`, `deceptive-0.3` (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
+    assert "Trust changed the game's solution in 9.3-12.6 % (`trust-marl`) of the trust-typed games" in parts[1]
 
 
 def test_the_sensitivity_sentence_gives_each_methods_widest_span_over_the_sweep(tmp_path):

@@ -320,17 +320,17 @@ def render_where_trust_matters(root: Path) -> str:
     words = pd.Series([verdict(m, h) for m, h in zip(everything["mean_diff"], everything["ci_half_width"],
                                                      strict=True)], dtype=object).value_counts()
     pairs = int(everything["n_pairs"].max()) if len(everything) else 0
-    tally = (f"*Variants {', '.join(f'`{v}`' for v in variants if v) or '(none)'}; {len(everything)} paired "
-             f"differences ({pairs} seed pairs each): {int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
+    named = ", ".join(f"`{v}`" for v in variants if v) or "(none)"
+    tally = (f"*{len(everything)} paired differences on {named} ({pairs} seed pairs each): "
+             f"{int(words.get(HELPS, 0))} help, {int(words.get(HURTS, 0))} hurt, "
              f"{int(words.get(NO_DIFFERENCE, 0))} no difference"
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
              + " (chance alone: one in ten).*")
     changed = _csv(folder, "trust_changed_games.csv")
-    shares = [f"`{m}` {100 * s.min():.1f}-{100 * s.max():.1f} %" for m, s in
+    shares = [f"{100 * s.min():.1f}-{100 * s.max():.1f} % (`{m}`)" for m, s in
               changed.groupby("method", sort=True)["pooled_share"] if m in TRUST_CHANGED_METHODS]
-    if shares:
-        tally = tally[:-1] + (f" Trust changed {', '.join(shares)} of the trust-typed games (against the game "
-                              "typed without trust), by variant.*")
+    if shares:  # against the same game typed without trust, on the same state
+        tally = tally[:-1] + f" Trust changed the game's solution in {', '.join(shares)} of the trust-typed games.*"
     header = ["comparison", HELPS, HURTS, NO_DIFFERENCE]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
