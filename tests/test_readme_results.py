@@ -278,3 +278,13 @@ def test_the_figure4_table_puts_one_shared_training_length_in_its_header_and_sev
     several = lines({"masac": 10215, "maddpg": 8000})
     assert several[0] == "| line | seeds | decision steps | common return at the end |"
     assert several[3] == "| MADDPG | 10 | 8000 | −1.00 ± 0.10 |"
+
+
+def test_the_run_environment_names_the_packages_and_the_cpu_kernels_a_learned_number_depends_on():
+    import numpy as np
+
+    environment = readme.run_environment()
+    assert environment["packages"]["numpy"] == np.__version__
+    assert set(environment["packages"]) == {"numpy", "numba", "torch", "eclipse-sumo", "libsumo"}
+    assert environment["blas"] and all(line.split()[0] in ("openblas", "mkl", "blis") for line in environment["blas"])
+    assert json.loads(json.dumps(environment)) == environment  # goes into source.json as it is

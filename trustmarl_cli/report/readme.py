@@ -457,6 +457,30 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def run_environment() -> dict[str, object]:
+    """What a learned method's numbers depend on beyond the job spec: the packages and the CPU kernels they pick.
+    A policy's forward pass (BLAS matmul, SIMD tanh and exp) can differ in its last bit between CPUs, and near
+    capacity such a bit can grow into another run (docs/notes/scenario.md, 'Table 4 rerun')."""
+    import platform
+    from importlib import metadata
+
+    from threadpoolctl import threadpool_info
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy < 2
+        features = {}
+    packages = {name: metadata.version(name) for name in ("numpy", "numba", "torch", "eclipse-sumo", "libsumo")}
+    return {
+        "python": platform.python_version(),
+        "packages": packages,
+        "numpy_cpu_features": sorted(k for k, on in features.items() if on and k.startswith(("AVX", "FMA"))),
+        "blas": [f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()
+                 if i.get("user_api") == "blas"],
+        "machine": platform.machine(),
+    }
+
+
 def publish(results: Sequence[Path], matrix: Path, to: Path, *, paired_against: Sequence[str] = (),
             training: Sequence[Path] = (), note: str = "", today: dt.date | None = None) -> Path:
     """Report `results` into `to` and write its source.json: the matrix (path and text), the code version, each
@@ -487,6 +511,7 @@ def publish(results: Sequence[Path], matrix: Path, to: Path, *, paired_against: 
         "policies": policies,
         "date": (today or dt.date.today()).isoformat(),
         "commands": [f"{run} {matrix.as_posix()} --jobs 2", f"trustmarl report {report_args}".strip()],
+        "environment": run_environment(),  # of the machine that publishes: run and publish on the same one
         **({"note": note} if note else {}),
     }
     (to / SOURCE_FILE).write_text(json.dumps(source, indent=1, sort_keys=True) + "\n")
