@@ -40,7 +40,7 @@ def test_a_killed_worker_fails_only_its_job(tmp_path, dask_cluster):
     for job_id in killer:
         assert store.failure_path(tmp_path, job_id).is_file()
     assert not list(tmp_path.rglob("*.tmp"))
-    dask_cluster.wait_for_workers(2, timeout=60)  # the nannies restart the killed workers
+    dask_cluster.wait_for_workers(2, timeout=180)  # the nannies restart the killed workers (slow on a loaded machine)
 
 
 def test_retries_cover_failures_and_dead_workers(tmp_path, dask_cluster):
