@@ -292,3 +292,23 @@ def test_the_training_plot_adds_a_panel_of_the_last_curriculum_stage(tmp_path):
     # the right panel's curve spans the zoomed scale: many coloured pixels in its right third
     right = two[:, int(two.shape[1] * 0.75):, :3]
     assert (np.abs(right - right.mean(axis=2, keepdims=True)).max(axis=2) > 0.2).sum() > 200
+
+
+def test_the_report_counts_the_jobs_per_blas_kernel_from_the_footers(built, tmp_path):
+    _, _, report, _, _ = built
+    assert "BLAS kernels (a learned method's numbers follow them): not recorded (" in report.read_text()
+
+    import json
+
+    from trustmarl_cli.report.load import blas_kernels_of_jobs
+    from trustmarl_cli.environment import ENVIRONMENT_KEY
+
+    episode = pa.Table.from_pylist([_row(EPISODES_SCHEMA, {"job_id": "x"})], schema=EPISODES_SCHEMA)
+    for job_id, kernel in (("a", "openblas 0.3.31 SkylakeX"), ("b", "openblas 0.3.31 Haswell"),
+                           ("c", "openblas 0.3.31 Haswell")):
+        data = episode.replace_schema_metadata({ENVIRONMENT_KEY: json.dumps({"blas": [kernel]})})
+        _write(tmp_path, "episodes", "trust-marl", 70, 2400, ord(job_id), job_id, data)
+    _write(tmp_path, "episodes", "trust-marl", 70, 2400, 9, "d", episode)
+    assert blas_kernels_of_jobs([tmp_path], ["a", "b", "c", "d"]) == {
+        "not recorded": 1, "openblas 0.3.31 Haswell": 2, "openblas 0.3.31 SkylakeX": 1}
+    assert blas_kernels_of_jobs([tmp_path, tmp_path], ["b"]) == {"openblas 0.3.31 Haswell": 1}  # counted once

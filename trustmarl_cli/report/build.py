@@ -44,6 +44,7 @@ from trustmarl_cli.report.figures import (
 )
 from trustmarl_cli.report.load import (
     Results,
+    blas_kernels_of_jobs,
     job_geometry,
     job_specs,
     load_results,
@@ -314,6 +315,13 @@ def _coverage(results: Results, episodes, cells, methods, penetrations, densitie
                      f"{results.n_duplicate_jobs}")
     if results.n_failures:
         items.append(f"Failed jobs: {results.n_failures} (records in `_failures/`)")
+    kernels = blas_kernels_of_jobs(results.sources, episodes["job_id"])
+    if kernels:
+        recorded = [k for k in kernels if k != "not recorded"]
+        items.append("BLAS kernels (a learned method's numbers follow them): "
+                     + "; ".join(f"{kernel} ({n} jobs)" for kernel, n in kernels.items())
+                     + (". More than one: learned results from different kernels differ in their last digits, "
+                        "near capacity by whole runs" if len(recorded) > 1 else ""))
     return [Heading("What this run covers"), Bullets(tuple(items))]
 
 

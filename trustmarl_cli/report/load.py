@@ -48,6 +48,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
+from trustmarl_cli.environment import job_environment
 from trustmarl_cli.errors import ResultsError
 from trustmarl_cli.metrics.schema import (
     ADDED_COLUMNS,
@@ -265,6 +266,22 @@ def load_results(results_dirs: Sequence[Path], *, warnings_out: list[str]) -> Re
               if name != "episodes"}
     tables = {name: None if frame is None or frame.empty else frame for name, frame in tables.items()}
     return Results(dirs, episodes, tables, n_failures, n_duplicates)
+
+
+def blas_kernels_of_jobs(results_dirs: Sequence[Path], job_ids) -> dict[str, int]:
+    """How many of `job_ids` ran on each BLAS kernel, as their episodes files' footers record it ('not recorded'
+    for files written before the footer held it). A learned method's numbers follow the kernel
+    (docs/decisions/scaleout.md, 'Determinism'); a job found in several folders counts once, from the first."""
+    wanted, seen, counts = set(job_ids), set(), {}
+    for folder in results_dirs:
+        for path in sorted((Path(folder) / "episodes").rglob("*.parquet")):
+            if path.stem not in wanted or path.stem in seen:
+                continue
+            seen.add(path.stem)
+            environment = job_environment(path)
+            kernel = ", ".join(environment.get("blas") or ["none"]) if environment else "not recorded"
+            counts[kernel] = counts.get(kernel, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def job_geometry(results_dirs: Sequence[Path], job_id: str) -> dict | None:

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from trustmarl_cli.environment import run_environment
 from trustmarl_cli.report.stats import HELPS, HURTS, NO_DIFFERENCE, TOO_FEW_PAIRS, verdict
 
 RESULTS_ROOT = Path("docs/results")
@@ -455,30 +456,6 @@ def stale_blocks(readme_text: str, root: Path = RESULTS_ROOT) -> list[str]:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def run_environment() -> dict[str, object]:
-    """What a learned method's numbers depend on beyond the job spec: the packages and the CPU kernels they pick.
-    A policy's forward pass (BLAS matmul, SIMD tanh and exp) can differ in its last bit between CPUs, and near
-    capacity such a bit can grow into another run (docs/notes/scenario.md, 'Table 4 rerun')."""
-    import platform
-    from importlib import metadata
-
-    from threadpoolctl import threadpool_info
-
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # numpy < 2
-        features = {}
-    packages = {name: metadata.version(name) for name in ("numpy", "numba", "torch", "eclipse-sumo", "libsumo")}
-    return {
-        "python": platform.python_version(),
-        "packages": packages,
-        "numpy_cpu_features": sorted(k for k, on in features.items() if on and k.startswith(("AVX", "FMA"))),
-        "blas": [f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()
-                 if i.get("user_api") == "blas"],
-        "machine": platform.machine(),
-    }
 
 
 def publish(results: Sequence[Path], matrix: Path, to: Path, *, paired_against: Sequence[str] = (),

@@ -35,6 +35,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from trustmarl_cli.environment import ENVIRONMENT_KEY, run_environment
 from trustmarl_cli.errors import OutputError, first_line, names_listed
 from trustmarl_cli.files import atomic_write, fsync_dir, remove_temps
 from trustmarl_cli.metrics.schema import (
@@ -425,7 +426,9 @@ def _with_row_counts(conformed: Mapping[str, pa.Table]) -> pa.Table:
         raise ValueError(f"{MARKER_TABLE}: n_vehicles is {n_vehicles} but vehicles has "
                          f"{conformed['vehicles'].num_rows} rows")
     counts = {name: table.num_rows for name, table in sorted(conformed.items())}
-    return episodes.replace_schema_metadata({ROW_COUNTS_KEY: json.dumps(counts, sort_keys=True)})
+    return episodes.replace_schema_metadata({ROW_COUNTS_KEY: json.dumps(counts, sort_keys=True),
+                                             ENVIRONMENT_KEY: json.dumps(run_environment(), sort_keys=True)})
+
 
 
 # ---------------------------------------------------------------- job specs
