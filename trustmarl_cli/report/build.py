@@ -319,7 +319,7 @@ def _coverage(results: Results, episodes, cells, methods, penetrations, densitie
     if kernels:
         recorded = [k for k in kernels if k != "not recorded"]
         items.append("BLAS kernels (a learned method's numbers follow them): "
-                     + "; ".join(f"{kernel} ({n} jobs)" for kernel, n in kernels.items())
+                     + "; ".join(f"{kernel} ({n} job{'' if n == 1 else 's'})" for kernel, n in kernels.items())
                      + (". More than one: learned results from different kernels differ in their last digits, "
                         "near capacity by whole runs" if len(recorded) > 1 else ""))
     return [Heading("What this run covers"), Bullets(tuple(items))]
