@@ -169,11 +169,11 @@ def test_quarantine_moves_files_keeping_their_layout_and_never_overwrites(tmp_pa
 def test_each_job_records_the_machine_it_ran_on_in_its_episodes_footer_not_in_its_rows(tmp_path):
     import numpy as np
 
+    from trustmarl_cli.environment import job_environment
+
     job = make_job(seed=0)
     store.write_job_tables(tmp_path, job, fake_tables(job, n_vehicles=3))
     path = store.table_path(tmp_path, "episodes", job)
-    from trustmarl_cli.environment import job_environment
-
     environment = job_environment(path)
     assert environment["packages"]["numpy"] == np.__version__ and environment["blas"]
     assert "environment" not in pq.read_table(path).column_names  # the job's content stays machine-free

@@ -274,7 +274,7 @@ def blas_kernels_of_jobs(results_dirs: Sequence[Path], job_ids) -> dict[str, int
     (docs/decisions/scaleout.md, 'Determinism'); a job found in several folders counts once, from the first."""
     wanted, seen, counts = set(job_ids), set(), {}
     for folder in results_dirs:
-        for path in sorted((Path(folder) / "episodes").rglob("*.parquet")):
+        for path in _candidate_files(Path(folder) / "episodes"):
             if path.stem not in wanted or path.stem in seen:
                 continue
             seen.add(path.stem)

@@ -430,7 +430,6 @@ def _with_row_counts(conformed: Mapping[str, pa.Table]) -> pa.Table:
                                              ENVIRONMENT_KEY: json.dumps(run_environment(), sort_keys=True)})
 
 
-
 # ---------------------------------------------------------------- job specs
 
 
