@@ -128,7 +128,7 @@ def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
 
     def fake_build_report(results_dirs, out_dir, training=(), paired_baselines=()):
         calls.append((results_dirs, out_dir, list(training)))
-        baselines.append(tuple(paired_baselines))
+        baselines.append(None if paired_baselines is None else tuple(paired_baselines))
         return out_dir / "report.md"
 
     monkeypatch.setattr(trustmarl_cli.report, "build_report", fake_build_report)
@@ -141,11 +141,15 @@ def test_report_builds_into_results_dir_report_by_default(workdir, monkeypatch):
     assert result.exit_code == 0, result.output
     assert calls[-1] == ([Path("results/tiny"), Path("results/other")], Path("results/tiny/report"),
                          [Path("training_a.parquet")])
-    assert baselines[-1] == ("rule-based", "human")  # the default paired baselines
+    assert baselines[-1] is None  # build_report's default: rule-based, and human where the results hold it
     result = CliRunner().invoke(app, ["report", "results/tiny", "--paired-against", "game-theory",
                                       "--paired-against", "human"])
     assert result.exit_code == 0, result.output
     assert baselines[-1] == ("game-theory", "human")
+    result = CliRunner().invoke(app, ["report", "results/tiny", "--paired-against", "human, rule-based,",
+                                      "--paired-against", "marl-gt,human"])  # comma lists, a repeat counted once
+    assert result.exit_code == 0, result.output
+    assert baselines[-1] == ("human", "rule-based", "marl-gt")
 
 
 def test_report_errors_exit_with_their_code(workdir, monkeypatch):

@@ -73,27 +73,33 @@ def test_the_learned_table_renders_means_paired_differences_and_authority(tmp_pa
     _published(tmp_path / "learned-900")
     text = readme.render_learned_900(tmp_path)
     lines = text.splitlines()
-    assert lines[0].startswith("| method | bound | CAV |")
+    assert lines[0].startswith("| method | CAV |")
     human, trust = lines[2], lines[3]  # rule-based's rows are in Figure 5's table
-    assert human.startswith("| `human` |  | 70 % | 5.0 | 300.00 |")
+    assert human.startswith("| `human` | 70 % | 5.0 | 300.00 |")
     assert "310.00 (**+10.00 ± 0.50**)" in trust and trust.endswith("| 0.61 | 0.020 |")
     assert "`rule-based`" not in text
     assert "9.9.9, `experiments/learned-900.yaml`" in text and "(docs/results/learned-900/report.md)" in text
 
 
-def test_a_table_of_both_bounds_names_both_matrices_commands_and_reports_in_one_line(tmp_path):
-    safe = _published(tmp_path / "learned-900")
-    assert readme.provenance_of_bounds(safe, tmp_path / "learned-900-idm") == readme.provenance(safe)  # idm unpublished
-    idm = _published(tmp_path / "learned-900-idm", version="9.9.8")
-    source = json.loads((idm / "source.json").read_text())
-    source.update(matrix="experiments/learned-900-idm.yaml", note="`human`: learned-900's runs.",
-                  commands=["trustmarl report results/learned-900-idm+human --paired-against human"])
-    (idm / "source.json").write_text(json.dumps(source))
-    line = readme.provenance_of_bounds(safe, idm)
-    assert line.count("\n") == 0 and line.startswith("*9.9.9 and 9.9.8, `experiments/learned-900.yaml`: ")
-    assert ("; `idm`: `experiments/learned-900-idm.yaml`: `trustmarl report results/learned-900-idm+human "
-            "--paired-against human`. `human`: learned-900's runs.") in line
-    assert line.endswith("[safe](docs/results/learned-900/report.md), [idm](docs/results/learned-900-idm/report.md).*")
+def test_a_command_line_gives_its_paired_baselines_as_one_comma_list_where_the_first_was():
+    assert readme.compact_command("trustmarl report results/x --paired-against human --paired-against rule-based "
+                                  "--paired-against marl-gt") == ("trustmarl report results/x "
+                                                                  "--paired-against human,rule-based,marl-gt")
+    assert readme.compact_command("trustmarl report a --paired-against h b --paired-against r") == \
+        "trustmarl report a --paired-against h,r b"
+    one = "trustmarl report results/x --paired-against human"
+    assert readme.compact_command(one) == one
+
+
+def test_the_provenance_line_names_the_version_matrix_compact_command_and_report(tmp_path):
+    folder = _published(tmp_path / "learned-900")
+    source = json.loads((folder / "source.json").read_text())
+    source.update(note="`human`: other runs.", commands=["trustmarl run experiments/learned-900.yaml",
+                  "trustmarl report results/learned-900 --paired-against human --paired-against marl-gt"])
+    (folder / "source.json").write_text(json.dumps(source))
+    assert readme.provenance(folder) == (
+        "*9.9.9, `experiments/learned-900.yaml`: `trustmarl report results/learned-900 --paired-against "
+        "human,marl-gt`. `human`: other runs. [Report](docs/results/learned-900/report.md).*")
 
 
 def _near_capacity(folder: Path, matrix: str, travel_time: float, teleports: int) -> None:
@@ -112,19 +118,21 @@ def _near_capacity(folder: Path, matrix: str, travel_time: float, teleports: int
     _source(folder, matrix)
 
 
-def test_the_near_capacity_table_gives_human_then_trust_marl_under_each_published_bound(tmp_path):
+def test_the_near_capacity_table_gives_human_then_trust_marl_in_its_one_cell(tmp_path):
     _near_capacity(tmp_path / "learned-2400", "experiments/learned-2400.yaml", 337.7, 0)
-    only_safe = readme.render_learned_2400(tmp_path).split("\n\n")[0].splitlines()
-    assert len(only_safe) == 4  # header, rule, human, trust-marl safe: no idm folder, no idm row
-    _near_capacity(tmp_path / "learned-2400-idm", "experiments/learned-2400-idm.yaml", 382.9, 3)
     table, line = readme.render_learned_2400(tmp_path).split("\n\n")
     lines = table.splitlines()
-    assert lines[0] == "| method | bound | travel time (s) | mainline throughput (veh/h) | collisions | teleports |"
-    assert lines[2] == "| `human` |  | 337.3 | 2392 | 0 | 0 |"
-    assert lines[3] == "| `trust-marl` | safe | 337.7 (+0.4 ± 5.0) | 2350 (**−42 ± 5**) | 0 | 0 |"
-    assert lines[4] == "| `trust-marl` | idm | 382.9 (**+45.6 ± 5.0**) | 2350 (**−42 ± 5**) | 0 | 3 |"
-    assert len(lines) == 5  # game-theory's rows stay in the full reports
-    assert "`experiments/learned-2400.yaml`" in line and "`idm`: `experiments/learned-2400-idm.yaml`" in line
+    assert lines[0] == ("| method (2,400 veh/h, 70 % CAV) | travel time (s) | mainline throughput (veh/h) | "
+                        "collisions | teleports |")
+    assert lines[2] == "| `human` | 337.3 | 2392 | 0 | 0 |"
+    assert lines[3] == "| `trust-marl` | 337.7 (+0.4 ± 5.0) | 2350 (**−42 ± 5**) | 0 | 0 |"
+    assert len(lines) == 4  # game-theory's rows stay in the full report
+    assert "`experiments/learned-2400.yaml`" in line and "(docs/results/learned-2400/report.md)" in line
+    paired = tmp_path / "learned-2400" / "paired_vs_human.csv"
+    frame = pd.read_csv(paired)
+    pd.concat([frame, frame.assign(penetration=100.0)]).to_csv(paired, index=False)
+    with pytest.raises(ValueError, match="shows one cell, found 2"):  # one row per method would mix the cells
+        readme.render_learned_2400(tmp_path)
 
 
 def test_rewrite_fills_only_the_marked_blocks_and_refuses_an_unknown_one(tmp_path):
@@ -175,7 +183,7 @@ def test_the_robustness_table_gives_per_comparison_where_it_helps_hurts_or_makes
                        "nowhere | 0 of 1 |"
     assert len(lines) == 5
     assert "10 paired differences on `default-mix`, `deceptive-0.3` (5 seed pairs each): 2 help, 1 hurt, 7 no difference" in parts[1]
-    assert "Trust changed the game's solution in 9.3-12.6 % (`trust-marl`) of the trust-typed games" in parts[1]
+    assert "Trust changed the game's solution in 9.3-12.6 % of the trust-typed games" in parts[1]
 
 
 def test_the_sensitivity_sentence_gives_each_methods_widest_span_over_the_sweep(tmp_path):

@@ -312,3 +312,14 @@ def test_the_report_counts_the_jobs_per_blas_kernel_from_the_footers(built, tmp_
     assert blas_kernels_of_jobs([tmp_path], ["a", "b", "c", "d"]) == {
         "not recorded": 1, "openblas 0.3.31 Haswell": 2, "openblas 0.3.31 SkylakeX": 1}
     assert blas_kernels_of_jobs([tmp_path, tmp_path], ["b"]) == {"openblas 0.3.31 Haswell": 1}  # counted once
+
+
+def test_a_paired_baseline_that_is_not_in_the_results_is_a_one_line_error_and_writes_nothing(built, tmp_path):
+    root = built[0]
+    out = tmp_path / "report"
+    with pytest.raises(ResultsError) as info:
+        build_report(root, out, paired_baselines=("human", "marl_gt"))  # a misspelt marl-gt
+    message = str(info.value)
+    assert message.startswith("--paired-against marl_gt: no such method in these results (") and "\n" not in message
+    assert "human" in message  # the methods the results do hold
+    assert not out.exists()

@@ -370,15 +370,16 @@ def report(
              "and optionally training-curve files (*.parquet)")],
     out: Annotated[Path | None, typer.Option("--out", help="report folder [default: first RESULTS_DIR/report]")] = None,
     paired_against: Annotated[list[str] | None, typer.Option(
-        "--paired-against", help="a method to pair every other method with, seed by seed (repeat for several) "
-                                 "[default: rule-based, and human where the results hold it]")] = None,
+        "--paired-against", help="a method to pair every other method with, seed by seed (several: a comma list "
+                                 "or the option repeated) [default: rule-based, and human where the results hold it]")
+    ] = None,
 ) -> None:
     """Build report.md, a self-contained report.html, their figures and CSV tables from results folders.
 
     Training folders (`trustmarl train`) and curve files add Figure 4; given alone, they make a training report.
     """
     from trustmarl_cli.report import build_report
-    from trustmarl_cli.report.build import PAIRED_BASELINES, build_training_report
+    from trustmarl_cli.report.build import build_training_report, method_list
     from trustmarl_cli.report.load import is_training_folder
 
     with _user_errors():
@@ -388,7 +389,7 @@ def report(
             report_md = build_training_report(training, out if out is not None else paths[0] / "report")
         else:
             report_md = build_report(dirs, out if out is not None else dirs[0] / "report", training=training,
-                                     paired_baselines=tuple(paired_against) if paired_against else PAIRED_BASELINES)
+                                     paired_baselines=method_list(paired_against) or None)
     Console().print(str(report_md), highlight=False, soft_wrap=True)
 
 

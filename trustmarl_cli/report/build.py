@@ -94,6 +94,12 @@ PAIRED_BASELINES = (BASELINE_METHOD, "human")
 """Baselines of the paired comparisons: the paper's (Table 3) and the all-human reference at the same seeds."""
 
 
+def method_list(values: Sequence[str] | None) -> tuple[str, ...]:
+    """`--paired-against a,b --paired-against c` as ("a", "b", "c"): comma lists and repeats, in order, once each."""
+    names = (name.strip() for value in values or () for name in value.split(","))
+    return tuple(dict.fromkeys(name for name in names if name))
+
+
 def paired_csv_name(baseline: str) -> str:
     """`paired_vs_rule_based.csv` for `rule-based`, and so on."""
     return "paired_vs_" + "".join(c if c.isalnum() else "_" for c in baseline) + ".csv"
@@ -120,15 +126,17 @@ def build_report(
     flow_penetration: float | None = None,
     level: float = CI_LEVEL,
     training: Sequence[Path] = (),
-    paired_baselines: Sequence[str] = PAIRED_BASELINES,
+    paired_baselines: Sequence[str] | None = None,
 ) -> Path:
     """Write the report of one or more results folders into `out_dir` and return the path of `report.md`.
 
     `training` adds training-curve Parquet files to those found under each folder's `training/`.
     The flow figure shows `flow_density` (default: the highest density with flow data) at
     `flow_penetration` (default: the highest penetration with flow data at that density).
-    `paired_baselines`: one paired-comparison section against each of these methods that the
-    results hold. Skipped files are listed in the report.
+    `paired_baselines`: one paired-comparison section against each of these methods; each must be a method of the
+    results (a ResultsError names the first that is not, before anything is written). None: `PAIRED_BASELINES`,
+    `rule-based` always (saying so when it is missing) and `human` where the results hold it. Skipped files are
+    listed in the report.
     """
     dirs = [Path(results_dir)] if isinstance(results_dir, (str, Path)) else [Path(d) for d in results_dir]
     out_dir = Path(out_dir)
@@ -139,6 +147,11 @@ def build_report(
     flows, trust, timespace = (None if results.tables[name] is None else with_variant(results.tables[name])
                                for name in ("flows", "trust", "timespace"))
     methods = sorted(episodes["method"].unique())
+    if paired_baselines is None:
+        paired_baselines = PAIRED_BASELINES
+    elif absent := [b for b in paired_baselines if b not in methods]:
+        raise ResultsError(f"--paired-against {absent[0]}: no such method in these results "
+                           f"({', '.join(methods)})")
     penetrations = sorted(episodes["penetration"].unique())
     densities = sorted(episodes["density"].unique())
     variants = sorted(episodes[VARIANT].unique())

@@ -39,8 +39,7 @@ RESULTS_ROOT = Path("docs/results")
 SOURCE_FILE = "source.json"
 BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /results -->)", re.DOTALL)
 LEARNED = ("trust-marl", "marl-gt", "marl", "noncoop-marl")  # the learned methods, in the tables' order
-IDM_ROWS = ("trust-marl",)  # the methods shown under the idm bound too (and alone at 2,400 veh/h): safe against idm
-# is the bound's question
+SHOWN_LEARNED = ("trust-marl",)  # the learned rows of the learned-control tables; every method's rows: the reports
 BASELINES = ("human", "rule-based", "game-theory")
 METHOD_ORDER = {m: i for i, m in enumerate((*BASELINES, "trust-sensitive-hv", *LEARNED))}
 
@@ -94,26 +93,25 @@ def _link(folder: Path, name: str) -> str:
     return (RESULTS_ROOT / folder.name / name).as_posix()
 
 
+def compact_command(command: str) -> str:
+    """`--paired-against a --paired-against b` as `--paired-against a,b` (the CLI takes both), where the first was."""
+    words = command.split()
+    flags = [i for i, word in enumerate(words[:-1]) if word == "--paired-against"]
+    if len(flags) < 2:
+        return command
+    baselines = ",".join(words[i + 1] for i in flags)
+    dropped = {j for i in flags[1:] for j in (i, i + 1)}
+    kept = [baselines if i == flags[0] + 1 else word for i, word in enumerate(words) if i not in dropped]
+    return " ".join(kept)
+
+
 def provenance(folder: Path) -> str:
     """One line under each table: the version, the matrix, the command and the full report (the date is in
     source.json)."""
     source = read_source(folder)
     note = f" {source['note']}" if source.get("note") else ""
-    return (f"*{source['code_version']}, `{source['matrix']}`: `{source['commands'][-1]}`.{note} "
+    return (f"*{source['code_version']}, `{source['matrix']}`: `{compact_command(source['commands'][-1])}`.{note} "
             f"[Report]({_link(folder, 'report.md')}).*")
-
-
-def provenance_of_bounds(safe: Path, idm: Path) -> str:
-    """One line under a table whose rows come from a `safe`-bound folder and, where published, its `idm` twin."""
-    if not idm.is_dir():
-        return provenance(safe)
-    first, second = read_source(safe), read_source(idm)
-    note = f" {second['note']}" if second.get("note") else ""
-    version = (first["code_version"] if first["code_version"] == second["code_version"]
-               else f"{first['code_version']} and {second['code_version']}")
-    return (f"*{version}, `{first['matrix']}`: `{first['commands'][-1]}`; `idm`: `{second['matrix']}`: "
-            f"`{second['commands'][-1]}`.{note} Reports: [safe]({_link(safe, 'report.md')}), "
-            f"[idm]({_link(idm, 'report.md')}).*")
 
 
 # --- the tables ----------------------------------------------------------------------------------------------
@@ -125,7 +123,7 @@ PAIRED_COLUMNS = (  # (metric, header, digits) of the learned-control table
 )
 
 
-def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None = None) -> list[list[str]]:
+def learned_control_rows(folder: Path, methods: Sequence[str] | None = None) -> list[list[str]]:
     """Rows of the learned-control table from one published folder: each method's mean and its paired difference to
     `human`, plus `bound_share` and `shield_share` for the learned methods; `human` itself from the baselines'
     means."""
@@ -138,7 +136,7 @@ def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None
     for penetration, at in paired.groupby("penetration", sort=True):
         if methods is None or "human" in methods:
             base = at.groupby("metric")["baseline_mean"].first()
-            rows.append(["`human`", "", f"{penetration:g} %",
+            rows.append(["`human`", f"{penetration:g} %",
                          *(_num(base.get(m, math.nan), d) for m, _, d in PAIRED_COLUMNS), "", ""])
         for method, mine in _by_method(at).groupby("method", sort=False):
             by_metric = mine.set_index("metric")
@@ -146,27 +144,20 @@ def learned_control_rows(folder: Path, bound: str, methods: Sequence[str] | None
                      if m in by_metric.index else "n/a" for m, _, d in PAIRED_COLUMNS]
             share = authority.loc[(method, penetration)] if (method, penetration) in authority.index else None
             learned = share is not None
-            rows.append([f"`{method}`", bound if learned else "", f"{penetration:g} %", *cells,
+            rows.append([f"`{method}`", f"{penetration:g} %", *cells,
                          _num(share["bound_share_mean"], 2) if learned and "bound_share_mean" in share else "",
                          _num(share["shield_share_mean"], 3) if learned else ""])
     return rows
 
 
 def render_learned_900(root: Path) -> str:
-    safe, idm = root / "learned-900", root / "learned-900-idm"
-    # trust-marl under both bounds; marl-gt, marl and game-theory are Table 3's rows below, rule-based is in Figure 5's
-    # table, every method's row is in the full reports: the README's table stays one screen
-    rows = learned_control_rows(safe, "safe", methods=("human", *IDM_ROWS))
-    if idm.is_dir():
-        idm_rows = learned_control_rows(idm, "idm", methods=IDM_ROWS)
-        # each idm row goes right after the safe row of its method and penetration
-        placed = []
-        for row in rows:
-            placed.append(row)
-            placed += [r for r in idm_rows if r[0] == row[0] and r[2] == row[2] and row[1] == "safe"]
-        rows = placed
-    header = ["method", "bound", "CAV", *(h for _, h, _ in PAIRED_COLUMNS), "`bound_share`", "`shield_share`"]
-    return "\n\n".join([_table(header, rows), provenance_of_bounds(safe, idm)])
+    """`human` and `trust-marl` at 900 veh/h: marl-gt, marl and game-theory are Table 3's rows, rule-based is in
+    Figure 5's table, the `idm` bound's runs (learned-900-idm) and every method's rows are in the full reports: the
+    README's table describes the method as it runs now, in one screen."""
+    folder = root / "learned-900"
+    rows = learned_control_rows(folder, methods=("human", *SHOWN_LEARNED))
+    header = ["method", "CAV", *(h for _, h, _ in PAIRED_COLUMNS), "`bound_share`", "`shield_share`"]
+    return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
 TABLE3_ORDER = ("trust-marl", "marl-gt", "marl", "game-theory")  # the paper's Table 3 rows, top to bottom
@@ -185,7 +176,7 @@ def render_table3(root: Path) -> str:
             for _, r in data.iterrows()]
     header = ["method", "pairs", *(f"{label} reduction (%)" for _, label in TABLE3_METRICS)]
     return "\n\n".join([_table(header, rows), what_trust_adds(folder),
-                        f"*The runs of the table above ([report]({_link(folder, 'report.md')})).*"])
+                        f"*The runs of `{read_source(folder)['matrix']}` ([report]({_link(folder, 'report.md')})).*"])
 
 
 def what_trust_adds(folder: Path) -> str:
@@ -208,30 +199,29 @@ CAPACITY_COLUMNS = (("mean_travel_time_s", "travel time (s)", 1), ("mainline_thr
 
 
 def render_learned_2400(root: Path) -> str:
-    folders = [(root / "learned-2400", "safe"), (root / "learned-2400-idm", "idm")]
-    rows = []
-    for folder, bound in folders:
-        if not folder.is_dir():
+    """`human` and `trust-marl` at 2,400 veh/h: does it jam or collide near capacity (the `idm` bound's runs and the
+    other methods' rows: the full reports)."""
+    folder = root / "learned-2400"
+    paired = _csv(folder, "paired_vs_human.csv")
+    safety = _csv(folder, "safety_events.csv").set_index("method")
+    paired = paired[paired["metric"].isin([m for m, _, _ in CAPACITY_COLUMNS])]
+    cells = paired[["density", "penetration"]].drop_duplicates()
+    if len(cells) != 1:  # the table's rows are per method: one cell, or its means would mix cells
+        raise ValueError(f"{folder}: the near-capacity table shows one cell, found {len(cells)} (density, penetration)")
+    (density, penetration), = cells.itertuples(index=False)
+    base, events = paired.groupby("metric")["baseline_mean"].first(), safety.loc["human"]
+    rows = [["`human`", *(_num(base.get(m, math.nan), d) for m, _, d in CAPACITY_COLUMNS),
+             str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))]]
+    for method, mine in _by_method(paired).groupby("method", sort=False):
+        if method not in SHOWN_LEARNED:
             continue
-        paired = _csv(folder, "paired_vs_human.csv")
-        safety = _csv(folder, "safety_events.csv").set_index("method")
-        paired = paired[paired["metric"].isin([m for m, _, _ in CAPACITY_COLUMNS])]
-        if bound == "safe":
-            base = paired.groupby("metric")["baseline_mean"].first()
-            events = safety.loc["human"]
-            rows.append(["`human`", "", *(_num(base.get(m, math.nan), d) for m, _, d in CAPACITY_COLUMNS),
-                         str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
-        for method, mine in _by_method(paired).groupby("method", sort=False):
-            if method not in IDM_ROWS:  # trust-marl under each bound; the other methods' rows: the full reports
-                continue
-            by_metric = mine.set_index("metric")
-            events = safety.loc[method]
-            rows.append([f"`{method}`", bound if method in LEARNED else "",
-                         *(f"{_num(by_metric.loc[m, 'method_mean'], d)} ({_diff(by_metric.loc[m], d)})"
-                           for m, _, d in CAPACITY_COLUMNS),
-                         str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
-    header = ["method", "bound", *(h for _, h, _ in CAPACITY_COLUMNS), "collisions", "teleports"]
-    return "\n\n".join([_table(header, rows), provenance_of_bounds(*(folder for folder, _ in folders))])
+        by_metric, events = mine.set_index("metric"), safety.loc[method]
+        rows.append([f"`{method}`", *(f"{_num(by_metric.loc[m, 'method_mean'], d)} ({_diff(by_metric.loc[m], d)})"
+                                      for m, _, d in CAPACITY_COLUMNS),
+                     str(int(events["n_collisions_total"])), str(int(events["n_teleports_total"]))])
+    header = [f"method ({density:,.0f} veh/h, {penetration:g} % CAV)", *(h for _, h, _ in CAPACITY_COLUMNS),
+              "collisions", "teleports"]
+    return "\n\n".join([_table(header, rows), provenance(folder)])
 
 
 def render_figure4(root: Path) -> str:
@@ -328,10 +318,10 @@ def render_where_trust_matters(root: Path) -> str:
              + (f", {int(words[TOO_FEW_PAIRS])} too few pairs" if TOO_FEW_PAIRS in words else "")
              + " (chance alone: one in ten).*")
     changed = _csv(folder, "trust_changed_games.csv")
-    shares = [f"{100 * s.min():.1f}-{100 * s.max():.1f} % (`{m}`)" for m, s in
-              changed.groupby("method", sort=True)["pooled_share"] if m in TRUST_CHANGED_METHODS]
-    if shares:  # against the same game typed without trust, on the same state
-        tally = tally[:-1] + f" Trust changed the game's solution in {', '.join(shares)} of the trust-typed games.*"
+    shares = changed.loc[changed["method"].isin(TRUST_CHANGED_METHODS), "pooled_share"]
+    if len(shares):  # against the same game typed without trust, on the same state; per method: the full report
+        tally = (tally[:-1] + f" Trust changed the game's solution in {100 * shares.min():.1f}-"
+                 f"{100 * shares.max():.1f} % of the trust-typed games.*")
     header = ["comparison", HELPS, HURTS, NO_DIFFERENCE]
     return "\n\n".join([_table(header, rows), tally, provenance(folder)])
 
@@ -463,10 +453,11 @@ def publish(results: Sequence[Path], matrix: Path, to: Path, *, paired_against: 
     """Report `results` into `to` and write its source.json: the matrix (path and text), the code version, each
     learned method's policy hash as the jobs recorded it, the date and the commands that reproduce it."""
     from trustmarl_cli import __version__
-    from trustmarl_cli.report.build import PAIRED_BASELINES, build_report, build_training_report
+    from trustmarl_cli.report.build import build_report, build_training_report, method_list
 
+    paired_against = method_list(paired_against)
     if results:
-        build_report(list(results), to, training=training, paired_baselines=tuple(paired_against) or PAIRED_BASELINES)
+        build_report(list(results), to, training=training, paired_baselines=paired_against or None)
     else:  # training curves alone: Figure 4
         build_training_report(list(training), to)
     (to / "report.html").unlink(missing_ok=True)  # the same report with every image inlined: too big for git
@@ -479,7 +470,8 @@ def publish(results: Sequence[Path], matrix: Path, to: Path, *, paired_against: 
     for curves in training:
         policies.setdefault(f"curves:{Path(curves).name}", _sha256(Path(curves)))
     run = "trustmarl train" if matrix.parent.name == "train" else "trustmarl run"
-    report_args = " ".join([*map(str, results), *map(str, training), *(f"--paired-against {b}" for b in paired_against)])
+    report_args = " ".join([*map(str, results), *map(str, training),
+                            *([f"--paired-against {','.join(paired_against)}"] if paired_against else [])])
     source = {
         "experiment": to.name,
         "matrix": matrix.as_posix(),
