@@ -54,6 +54,8 @@ def episode_parser(description: str, *, method: str, penetration: float) -> argp
     parser.add_argument("--duration", type=float, default=18000.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decision-interval", type=float, default=None, help="override decision_interval_s [s]")
+    parser.add_argument("--policy-arithmetic", choices=("blas", "fixed-order"), default="blas",
+                        help="scenario.policy_arithmetic of a learned method")
     parser.add_argument("--repeat", type=int, default=3,
                         help="alternate bare sumo and trustmarl this many times; the ratio is of the minima")
     return parser
@@ -61,7 +63,8 @@ def episode_parser(description: str, *, method: str, penetration: float) -> argp
 
 def job_from(args: argparse.Namespace) -> JobSpec:
     overrides = {} if args.decision_interval is None else {"decision_interval_s": args.decision_interval}
-    scenario = ScenarioSpec(warmup_s=args.warmup, duration_s=args.duration, max_drain_s=0.0, **overrides)
+    scenario = ScenarioSpec(warmup_s=args.warmup, duration_s=args.duration, max_drain_s=0.0,
+                            policy_arithmetic=args.policy_arithmetic, **overrides)
     return JobSpec(method=args.method, penetration=args.penetration, density=args.density, seed=args.seed,
                    scenario=scenario, code_version=__version__)
 

@@ -24,7 +24,7 @@ from trustmarl_cli.learn.algos import ALGORITHMS, build_learner
 from trustmarl_cli.learn.checkpoint import save_checkpoint
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours
-from trustmarl_cli.learn.policy import PolicyRunner
+from trustmarl_cli.learn.policy import POLICY_ARITHMETIC, PolicyRunner
 from trustmarl_cli.learn.replay import AgentSteps
 
 N_AGENTS = 30
@@ -60,12 +60,12 @@ def bench_updates(algo: str, updates: int) -> float:
     return time.perf_counter() - start
 
 
-def bench_inference(steps: int) -> float:
+def bench_inference(steps: int, arithmetic: str = "blas") -> float:
     learner = build_learner("masac", OBSERVATION_LAYOUT, LearnerConfig(), seed=0)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "p.pt"
         save_checkpoint(path, learner, method="bench")
-        runner = PolicyRunner.from_checkpoint(path, threads=1)
+        runner = PolicyRunner.from_checkpoint(path, threads=1, arithmetic=arithmetic)
     runner.reset(1000)
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(N_AGENTS, OBSERVATION_LAYOUT.dim)).astype(np.float32)
@@ -123,8 +123,9 @@ def main() -> None:
         else:
             rows = build_learner(algo, OBSERVATION_LAYOUT, cfg, seed=0).rollout_length * N_AGENTS
             print(f"{algo:7s} {seconds * 1e3:7.1f} ms/rollout ({rows} transitions)   {1 / seconds:6.2f} rollouts/s")
-    us = bench_inference(args.inference_steps) * 1e6
-    print(f"PolicyRunner: {us:.0f} µs per decision step for {N_AGENTS} agents (k-decision window, numpy)")
+    for arithmetic in POLICY_ARITHMETIC:  # scenario.policy_arithmetic
+        us = bench_inference(args.inference_steps, arithmetic) * 1e6
+        print(f"PolicyRunner, {arithmetic}: {us:.0f} µs per decision step for {N_AGENTS} agents (k-decision window)")
     for with_updates in (False, True):
         rate, steps, updates, wall = bench_environment(args.env_episodes, with_updates)
         label = f"with updates (UTD {LearnerConfig().updates_per_step:g}, {updates} updates)" if with_updates \

@@ -25,6 +25,7 @@ LOOP_MODULES = (
     "trustmarl_cli.game.kernel_loop",
     "trustmarl_cli.trust.rewards_loop",
     "trustmarl_cli.metrics.recorder_loop",
+    "trustmarl_cli.learn.fixed_order_loop",
 )
 
 

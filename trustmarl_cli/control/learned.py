@@ -420,7 +420,8 @@ class LearnedController:
 
         path = Path(self.policy.path) if self.policy is not None else default_policy_path(self.method.name)
         self.runner = PolicyRunner.from_checkpoint(path, expect_method=self.method.name,
-                                                   expect_layout=OBSERVATION_LAYOUT)
+                                                   expect_layout=OBSERVATION_LAYOUT,
+                                                   arithmetic=params.scenario.policy_arithmetic)
         self.runner.reset(0)
         self.params = params
         self.gate = LateralGate(self.method, params, ActionMapping(self.runner.accel_mapping, self.runner.accel_range))

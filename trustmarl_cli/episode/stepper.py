@@ -271,7 +271,8 @@ class EpisodeStepper:
         # The learned methods' proposals against what ran (metrics/shield.py): the realised acceleration of a
         # decision is its speed change up to the next decision, read from the speeds `observe` reads anyway.
         self.shield = ShieldCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s)
-        self.authority = AuthorityCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s)
+        self.authority = AuthorityCounts(warmup_s=scenario.warmup_s, end_s=scenario.end_of_collection_s,
+                                         fixed_order=scenario.policy_arithmetic == "fixed-order")
         self._probe: _Probe | None = None
         self._executed: ExecutedAccel | None = None
         self._ramp: _Ramp | None = None  # the learned CAVs' accelerations ramping to the last decision's

@@ -9,6 +9,10 @@ then costs one batched cell pass over [n_agents, k] with the recurrent matrix. A
 fewer than k decisions is left-padded and its padded steps leave the state at zero, exactly as
 the replay pads its windows. `tests/test_sliding_window.py` checks it against the learner's forward
 on replay windows, `tests/test_learn_checkpoint.py` against `Learner.act`.
+
+Its matrix products run on numpy's BLAS (`arithmetic="blas"`), whose CPU-chosen kernel moves their last bits
+from one machine to another, or in one fixed summation order (`"fixed-order"`, `learn.fixed_order_loop`): the
+same bits on every machine (`scenario.policy_arithmetic`, docs/decisions/scaleout.md, 'Determinism').
 """
 
 from __future__ import annotations
@@ -19,6 +23,12 @@ from trustmarl_cli.learn.checkpoint import load_checkpoint
 from trustmarl_cli.learn.config import N_LATERAL, LearnerConfig, ObservationLayout
 from trustmarl_cli.learn.window import ObservationWindows
 
+POLICY_ARITHMETIC = ("blas", "fixed-order")  # how the forward's matrix products run (module docstring)
+
+
+def _blas_product(a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return a @ w
+
 
 class PolicyRunner:
     """Deterministic policy of a checkpoint, batched over vehicle slots.
@@ -26,11 +36,12 @@ class PolicyRunner:
     `reset(n_slots)` once per episode; `act(slots, obs, mask)` at every decision step with every
     CAV present. A slot first seen starts a window of one decision; a slot missing from a call (its
     vehicle left) is forgotten, so a slot is never fed a stale history. `history_k` is the k the
-    checkpoint was trained with (`LearnerConfig.history_k`).
+    checkpoint was trained with (`LearnerConfig.history_k`); `arithmetic` one of `POLICY_ARITHMETIC`.
     """
 
     def __init__(self, actor, accel_range: tuple[float, float], layout: ObservationLayout, threads: int = 1,
-                 history_k: int = LearnerConfig.history_k, accel_mapping: str = LearnerConfig.accel_mapping):
+                 history_k: int = LearnerConfig.history_k, accel_mapping: str = LearnerConfig.accel_mapping,
+                 arithmetic: str = "blas"):
         import torch  # lazily: only the weights come from torch
         from threadpoolctl import threadpool_limits
 
@@ -38,6 +49,15 @@ class PolicyRunner:
         # (measured in an episode: 430 µs per decision with two threads, 170 µs with one).
         torch.set_num_threads(threads)
         threadpool_limits(limits=threads, user_api="blas")
+        if arithmetic == "fixed-order":
+            from trustmarl_cli.learn.fixed_order_loop import product  # numba, lazily
+
+            self._product = product
+        elif arithmetic == "blas":
+            self._product = _blas_product
+        else:
+            raise ValueError(f"arithmetic {arithmetic!r}: one of {', '.join(POLICY_ARITHMETIC)}")
+        self.arithmetic = arithmetic
         weights = {name: value.detach().to(torch.float32).numpy().copy()
                    for name, value in actor.state_dict().items()}
         cell = "encoder.cell."
@@ -66,7 +86,7 @@ class PolicyRunner:
 
     @staticmethod
     def from_checkpoint(path, expect_method: str | None = None, expect_layout: ObservationLayout | None = None,
-                        threads: int = 1) -> PolicyRunner:
+                        threads: int = 1, arithmetic: str = "blas") -> PolicyRunner:
         """CheckpointError (one line) for a missing, corrupted or mismatching file."""
         from trustmarl_cli.learn.networks import Actor
 
@@ -74,7 +94,8 @@ class PolicyRunner:
         actor = Actor(ckpt.spec.layout.dim, ckpt.spec.config.hidden)
         actor.load_state_dict(ckpt.state["actor"])
         return PolicyRunner(actor, ckpt.spec.config.accel_range, ckpt.spec.layout, threads,
-                            history_k=ckpt.spec.config.history_k, accel_mapping=ckpt.spec.config.accel_mapping)
+                            history_k=ckpt.spec.config.history_k, accel_mapping=ckpt.spec.config.accel_mapping,
+                            arithmetic=arithmetic)
 
     def reset(self, n_slots: int = 0) -> None:
         """A new episode: every window forgotten (`n_slots` is a sizing hint, unused)."""
@@ -88,11 +109,11 @@ class PolicyRunner:
         """(lateral_idx int64 [n], accel float32 [n] in the config's [lo, hi] m/s^2) for the CAVs in `slots`,
         each on its window of its last k observations, `obs` [n, D] the newest."""
         slots = np.asarray(slots, dtype=np.int64)
-        projected = np.asarray(obs, dtype=np.float32) @ self._w_input + self._bias
+        projected = self._product(np.asarray(obs, dtype=np.float32), self._w_input) + self._bias
         window, valid = self._windows.push(slots, projected)
         out = self._encode(window, valid)
         for k, (weight, bias) in enumerate(self._head):
-            out = out @ weight + bias
+            out = self._product(out, weight) + bias
             if k < len(self._head) - 1:
                 np.maximum(out, 0.0, out=out)
         logits = np.where(np.asarray(mask, dtype=bool), out[:, :N_LATERAL], -np.inf)
@@ -116,7 +137,7 @@ class PolicyRunner:
         """One nn.LSTMCell step for every agent, its input projection given (gate columns as in __init__):
         (h, c) -> (h', c'), in few numpy calls (their dispatch, not the arithmetic, is the cost here)."""
         n_hidden = self.hidden_size
-        z = h @ self._w_hidden
+        z = self._product(h, self._w_hidden)
         z += projected
         np.tanh(z, out=z)
         sig = z[:, :3 * n_hidden]

@@ -17,7 +17,9 @@ Per CAV decision that comes with `Actions.authority` (only `control.learned.Late
   MOBIL wanted none and no merge was forced.
 
 Two counts, as `ShieldCounts`: over the whole episode (the training curves) and over the decisions taken in
-the collection window [warmup_s, end_s) (the episodes table). Non-learned methods read NaN.
+the collection window [warmup_s, end_s) (the episodes table). Non-learned methods read NaN. `fixed_order`
+(`scenario.policy_arithmetic` "fixed-order") sums the squared deviations with numpy's own sum, whose order is the
+same on every machine, instead of a BLAS dot product, whose kernel the CPU picks.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class AuthorityCounts:
 
     warmup_s: float
     end_s: float
+    fixed_order: bool = False
     whole: _Tally = field(default_factory=_Tally)
     window: _Tally = field(default_factory=_Tally)
 
@@ -78,7 +81,8 @@ class AuthorityCounts:
         deviation = deviation[~np.isnan(deviation)]
         for tally in self._tallies(time_s):
             tally.deviations += deviation.size
-            tally.squared_deviation += float(deviation @ deviation)
+            tally.squared_deviation += float(np.sum(deviation * deviation) if self.fixed_order
+                                             else deviation @ deviation)
 
     def episode(self) -> dict[str, float]:
         """The ratios over the whole episode (training curves)."""

@@ -537,6 +537,13 @@ class ScenarioSpec(_Frozen):
         "safe speed carries IDM's free-road term). docs/decisions/learning.md, 'The safety bound'",
     )
     safe_bound: SafeBoundSpec = Field(default_factory=SafeBoundSpec)
+    policy_arithmetic: Literal["blas", "fixed-order"] = Field(
+        "blas", description="how the learned methods' policy forward (and the sum of squares of "
+        "accel_vs_idm_rms_mps2) runs its products. blas: numpy on its BLAS, whose kernel the CPU picks, so a learned "
+        "run's last bits, and near capacity whole runs, differ between machines; fixed-order: one summation order "
+        "without FMA contraction, the same bits on every x86-64 machine with FMA. docs/decisions/scaleout.md, "
+        "'Determinism: what seeds what'",
+    )
     policy_decision_interval_s: float = Field(
         1.0, gt=0.0, le=5.0,
         description="decision interval of the learned methods: acceleration and lane change together; unset: "
@@ -573,6 +580,8 @@ class ScenarioSpec(_Frozen):
                 data.pop("penetration_schedule", None)
             if not self.lane_end_gap_acceptance:
                 data.pop("lane_end_gap_acceptance", None)
+            if self.policy_arithmetic == "blas":
+                data.pop("policy_arithmetic", None)
         return data
 
     @model_validator(mode="before")
