@@ -296,7 +296,7 @@ def test_the_training_plot_adds_a_panel_of_the_last_curriculum_stage(tmp_path):
 
 def test_the_report_counts_the_jobs_per_blas_kernel_from_the_footers(built, tmp_path):
     _, _, report, _, _ = built
-    assert "BLAS kernels (a learned method's numbers follow them): not recorded (" in report.read_text()
+    assert "BLAS kernels (a learned method's numbers follow them under `policy_arithmetic: blas`): not recorded (" in report.read_text()
 
     import json
 

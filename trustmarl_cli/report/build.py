@@ -331,10 +331,11 @@ def _coverage(results: Results, episodes, cells, methods, penetrations, densitie
     kernels = blas_kernels_of_jobs(results.sources, episodes["job_id"])
     if kernels:
         recorded = [k for k in kernels if k != "not recorded"]
-        items.append("BLAS kernels (a learned method's numbers follow them): "
+        items.append("BLAS kernels (a learned method's numbers follow them under `policy_arithmetic: blas`): "
                      + "; ".join(f"{kernel} ({n} job{'' if n == 1 else 's'})" for kernel, n in kernels.items())
                      + (". More than one: learned results from different kernels differ in their last digits, "
-                        "near capacity by whole runs" if len(recorded) > 1 else ""))
+                        "near capacity by whole runs, unless they ran with `policy_arithmetic: fixed-order`"
+                        if len(recorded) > 1 else ""))
     return [Heading("What this run covers"), Bullets(tuple(items))]
 
 
