@@ -26,6 +26,7 @@ from trustmarl_cli.episode.loop import learned_cav_bound, plan_job_demand, run_e
 from trustmarl_cli.sim.scenario import sumo_arguments, write_inputs
 from trustmarl_cli.sim.network import build_network, read_lane_geometry, sumo_binary
 from trustmarl_cli.spec import JobSpec, ScenarioSpec
+from trustmarl_cli.spec.models import POLICY_ARITHMETIC
 
 LEARNED_TARGET_METHODS = ("trust-marl", "marl", "marl-gt", "noncoop-marl")
 
@@ -54,7 +55,7 @@ def episode_parser(description: str, *, method: str, penetration: float) -> argp
     parser.add_argument("--duration", type=float, default=18000.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decision-interval", type=float, default=None, help="override decision_interval_s [s]")
-    parser.add_argument("--policy-arithmetic", choices=("blas", "fixed-order"), default="blas",
+    parser.add_argument("--policy-arithmetic", choices=POLICY_ARITHMETIC, default="blas",
                         help="scenario.policy_arithmetic of a learned method")
     parser.add_argument("--repeat", type=int, default=3,
                         help="alternate bare sumo and trustmarl this many times; the ratio is of the minima")

@@ -24,8 +24,9 @@ from trustmarl_cli.learn.algos import ALGORITHMS, build_learner
 from trustmarl_cli.learn.checkpoint import save_checkpoint
 from trustmarl_cli.learn.config import LearnerConfig
 from trustmarl_cli.learn.observation import OBSERVATION_LAYOUT, critic_neighbours
-from trustmarl_cli.learn.policy import POLICY_ARITHMETIC, PolicyRunner
+from trustmarl_cli.learn.policy import PolicyRunner
 from trustmarl_cli.learn.replay import AgentSteps
+from trustmarl_cli.spec.models import POLICY_ARITHMETIC
 
 N_AGENTS = 30
 

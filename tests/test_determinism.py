@@ -28,11 +28,15 @@ def tiny_job(seed: int = 7) -> JobSpec:
     return JobSpec(method="rule-based", penetration=50, density=900, seed=seed, scenario=TINY, code_version="test")
 
 
-def content_hash(out_dir, job: JobSpec) -> str:
+def content_hash(out_dir, job: JobSpec, *, footer: bool = True) -> str:
+    """sha256 of the job's tables without `wall_time_s`; `footer=False` also leaves out the schema metadata (the
+    episodes footer names the machine: its BLAS kernel differs between machines, the rows need not)."""
     digest = hashlib.sha256()
     for table in sorted(REQUIRED_TABLES):
         data = pq.read_table(store.table_path(out_dir, table, job))
         data = data.drop_columns([c for c in NONDETERMINISTIC if c in data.column_names])
+        if not footer:
+            data = data.replace_schema_metadata(None)
         sink = pa.BufferOutputStream()
         with pa.ipc.new_stream(sink, data.schema) as writer:
             writer.write_table(data)

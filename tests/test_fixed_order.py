@@ -17,8 +17,10 @@ import sys
 import numpy as np
 import pytest
 
+from test_determinism import TINY, content_hash
 from trustmarl_cli.learn.fixed_order_loop import product
 from trustmarl_cli.metrics.authority import AuthorityCounts
+from trustmarl_cli.spec.models import JobSpec
 
 KERNELS = ("Prescott", "Sandybridge")
 
@@ -67,15 +69,16 @@ print(json.dumps(out))
 """
 
 
-def _run(code: str, **env: str) -> str:
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+def _run(code: str, *args: str, **env: str) -> str:
+    """`code` in a fresh Python with `args` as sys.argv[1:] and `env` added: its stdout."""
+    result = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300,
                             env={**os.environ, **env})
     assert result.returncode == 0, result.stderr[-2000:]
-    return result.stdout.strip().splitlines()[-1]
+    return result.stdout
 
 
 def test_the_policy_forward_in_fixed_order_is_the_same_under_every_blas_kernel_and_cpu_target():
-    runs = {(kernel, cpu): json.loads(_run(FORWARD, OPENBLAS_CORETYPE=kernel, NUMBA_CPU_NAME=cpu))
+    runs = {(kernel, cpu): json.loads(_run(FORWARD, OPENBLAS_CORETYPE=kernel, NUMBA_CPU_NAME=cpu).splitlines()[-1])
             for kernel, cpu in ((KERNELS[0], "generic"), (KERNELS[1], "host"))}
     assert len({run["fixed-order"] for run in runs.values()}) == 1, runs
     if platform.machine() in ("x86_64", "AMD64"):  # the kernels are OpenBLAS's x86 ones: they must move blas
@@ -83,35 +86,21 @@ def test_the_policy_forward_in_fixed_order_is_the_same_under_every_blas_kernel_a
 
 
 EPISODE = """
-import hashlib, sys
+import sys
 from pathlib import Path
-import pyarrow as pa, pyarrow.parquet as pq
-from trustmarl_cli.metrics.schema import REQUIRED_TABLES
-from trustmarl_cli.run import store
 from trustmarl_cli.run.executor import execute_job
-from trustmarl_cli.spec.models import GeometrySpec, JobSpec, ScenarioSpec
+from trustmarl_cli.spec.models import JobSpec
 
-scenario = ScenarioSpec(geometry=GeometrySpec(mainline_length_m=1500, merge_position_m=600, ramp_length_m=300),
-                        warmup_s=60, duration_s=240, max_drain_s=120, policy_arithmetic="fixed-order")
-job = JobSpec(method="trust-marl", penetration=70, density=1800, seed=3, scenario=scenario, code_version="test")
-out = Path(sys.argv[1])
-assert execute_job(job, out).ok
-digest = hashlib.sha256()
-for table in sorted(REQUIRED_TABLES):
-    # the footer names the machine (BLAS kernel included) and is not content: the rows are
-    data = pq.read_table(store.table_path(out, table, job))
-    data = data.drop_columns([c for c in ("wall_time_s",) if c in data.column_names]).replace_schema_metadata(None)
-    sink = pa.BufferOutputStream()
-    with pa.ipc.new_stream(sink, data.schema) as writer:
-        writer.write_table(data)
-    digest.update(table.encode() + sink.getvalue().to_pybytes())
-print(digest.hexdigest())
+assert execute_job(JobSpec.model_validate_json(sys.argv[1]), Path(sys.argv[2])).ok
 """
 
 
 def test_a_fixed_order_learned_episode_has_the_same_content_under_two_blas_kernels(tmp_path):
-    hashes = {kernel: _run(EPISODE.replace("sys.argv[1]", repr(str(tmp_path / kernel))), OPENBLAS_CORETYPE=kernel)
-              for kernel in KERNELS}
+    job = JobSpec(method="trust-marl", penetration=70, density=1800, seed=3, code_version="test",
+                  scenario=TINY.model_copy(update={"policy_arithmetic": "fixed-order"}))
+    for kernel in KERNELS:
+        _run(EPISODE, job.model_dump_json(), str(tmp_path / kernel), OPENBLAS_CORETYPE=kernel)
+    hashes = {kernel: content_hash(tmp_path / kernel, job, footer=False) for kernel in KERNELS}
     assert len(set(hashes.values())) == 1, hashes
 
 
@@ -128,7 +117,7 @@ def test_the_authority_sum_of_squares_is_numpys_own_sum_in_fixed_order():
 def test_blas_is_left_out_of_the_job_spec_fixed_order_enters_the_job_id_and_a_bad_value_names_the_field(tmp_path):
     from trustmarl_cli.errors import SpecError
     from trustmarl_cli.spec import load_matrix
-    from trustmarl_cli.spec.models import JobSpec, ScenarioSpec
+    from trustmarl_cli.spec.models import ScenarioSpec
 
     def job(scenario: ScenarioSpec) -> JobSpec:
         return JobSpec(method="trust-marl", penetration=70, density=900, seed=3, scenario=scenario, code_version="t")

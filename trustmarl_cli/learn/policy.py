@@ -22,8 +22,7 @@ import numpy as np
 from trustmarl_cli.learn.checkpoint import load_checkpoint
 from trustmarl_cli.learn.config import N_LATERAL, LearnerConfig, ObservationLayout
 from trustmarl_cli.learn.window import ObservationWindows
-
-POLICY_ARITHMETIC = ("blas", "fixed-order")  # how the forward's matrix products run (module docstring)
+from trustmarl_cli.spec.models import POLICY_ARITHMETIC
 
 
 def _blas_product(a: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -57,7 +56,6 @@ class PolicyRunner:
             self._product = _blas_product
         else:
             raise ValueError(f"arithmetic {arithmetic!r}: one of {', '.join(POLICY_ARITHMETIC)}")
-        self.arithmetic = arithmetic
         weights = {name: value.detach().to(torch.float32).numpy().copy()
                    for name, value in actor.state_dict().items()}
         cell = "encoder.cell."

@@ -143,10 +143,9 @@ def learned_control_rows(folder: Path, methods: Sequence[str] | None = None) -> 
             cells = [f"{_num(by_metric.loc[m, 'method_mean'], d)} ({_diff(by_metric.loc[m], d)})"
                      if m in by_metric.index else "n/a" for m, _, d in PAIRED_COLUMNS]
             share = authority.loc[(method, penetration)] if (method, penetration) in authority.index else None
-            learned = share is not None
             rows.append([f"`{method}`", f"{penetration:g} %", *cells,
-                         _num(share["bound_share_mean"], 2) if learned and "bound_share_mean" in share else "",
-                         _num(share["shield_share_mean"], 3) if learned else ""])
+                         _num(share["bound_share_mean"], 2) if share is not None and "bound_share_mean" in share else "",
+                         _num(share["shield_share_mean"], 3) if share is not None else ""])
     return rows
 
 

@@ -392,7 +392,8 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
 
     Every table is checked before the first byte is written, so a bad episode
     leaves nothing behind. A finished job raises OutputError and stays untouched.
-    The episodes file's footer records every table's row count (ROW_COUNTS_KEY).
+    The episodes file's footer records every table's row count (ROW_COUNTS_KEY) and the machine
+    (ENVIRONMENT_KEY).
     """
     if not set(REQUIRED_TABLES) <= set(tables) <= set(TABLE_SCHEMAS):
         raise ValueError(
@@ -404,7 +405,7 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
             f"{table_path(out_dir, MARKER_TABLE, job)}: job {job.job_id} is finished; not overwritten"
         )
     conformed = {name: _conform(name, table, job.job_id) for name, table in tables.items()}
-    conformed[MARKER_TABLE] = _with_row_counts(conformed)
+    conformed[MARKER_TABLE] = _with_footer(conformed)
     order = [name for name in conformed if name != MARKER_TABLE] + [MARKER_TABLE]
     written: dict[str, Path] = {}
     for name in order:
@@ -416,8 +417,9 @@ def write_job_tables(out_dir: Path, job: JobSpec, tables: Mapping[str, pa.Table]
     return written
 
 
-def _with_row_counts(conformed: Mapping[str, pa.Table]) -> pa.Table:
-    """The episodes table, checked against the others and carrying their row counts in its schema metadata."""
+def _with_footer(conformed: Mapping[str, pa.Table]) -> pa.Table:
+    """The episodes table, checked against the others and carrying in its schema metadata their row counts and the
+    machine it ran on (`environment.run_environment`)."""
     episodes = conformed[MARKER_TABLE]
     if episodes.num_rows != 1:
         raise ValueError(f"{MARKER_TABLE}: {episodes.num_rows} rows; a job writes exactly one")

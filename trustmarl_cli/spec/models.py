@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 from pydantic import (
@@ -39,6 +39,8 @@ Percent = Annotated[float, Field(ge=0.0, le=100.0)]
 VehiclesPerHour = Annotated[float, Field(gt=0.0, le=10_000.0)]
 Seed = Annotated[int, Field(ge=0, le=2**31 - 1)]
 MethodName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[a-z0-9][a-z0-9_-]*$")]
+PolicyArithmetic = Literal["blas", "fixed-order"]  # how a learned policy's products run (ScenarioSpec)
+POLICY_ARITHMETIC = get_args(PolicyArithmetic)
 
 
 class _Frozen(BaseModel):
@@ -537,7 +539,7 @@ class ScenarioSpec(_Frozen):
         "safe speed carries IDM's free-road term). docs/decisions/learning.md, 'The safety bound'",
     )
     safe_bound: SafeBoundSpec = Field(default_factory=SafeBoundSpec)
-    policy_arithmetic: Literal["blas", "fixed-order"] = Field(
+    policy_arithmetic: PolicyArithmetic = Field(
         "blas", description="how the learned methods' policy forward (and the sum of squares of "
         "accel_vs_idm_rms_mps2) runs its products. blas: numpy on its BLAS, whose kernel the CPU picks, so a learned "
         "run's last bits, and near capacity whole runs, differ between machines; fixed-order: one summation order "
